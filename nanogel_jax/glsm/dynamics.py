@@ -35,10 +35,10 @@ from .state import GelState
 INTEGRATOR_NAMES = (*sorted(integrators.INTEGRATORS), "verlet")
 DEFAULT_INTEGRATOR = "rk4"
 
-# error codes carried through the loop
+# error bitmask carried through the loop: one bit per non-finite quantity, one for J <= 0
 OK = 0
-ERROR_QUANTITIES = {1: "positions x", 2: "velocities v", 3: "memory theta", 4: "memory phi"}
-INVERTED = 5
+ERROR_QUANTITIES = {1: "positions x", 2: "velocities v", 4: "memory theta", 8: "memory phi"}
+INVERTED = 16
 
 
 class GelSimulationError(RuntimeError):
@@ -197,8 +197,9 @@ def initial_state(body: Body, params: GelParams, x0=None) -> GelState:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class RunStatus:
-    """Outcome of a run: ``code`` (0 ok, 1-4 non-finite quantity, 5 inversion), the
-    step at which it happened (-1 if none) and, for an inversion, the element."""
+    """Outcome of a run: ``code`` (0 ok; else a bitmask: 1 x, 2 v, 4 theta, 8 phi
+    non-finite, 16 an element inverted, J <= 0), the step at which it first happened
+    (-1 if none) and, for an inversion, the element."""
 
     code: jax.Array
     step: jax.Array
@@ -209,8 +210,8 @@ def _check(y: GelState, geom: ReferenceGeometry, params: GelParams):
     """Error code of a candidate state and the element with the smallest J."""
     fields = (y.x, y.v, y.theta, y.phi)
     code = jnp.int32(OK)
-    for c, a in reversed(list(zip(ERROR_QUANTITIES, fields, strict=True))):
-        code = jnp.where(jnp.all(jnp.isfinite(a)), code, c)
+    for bit, a in zip(ERROR_QUANTITIES, fields, strict=True):
+        code = code | jnp.where(jnp.all(jnp.isfinite(a)), 0, bit).astype(jnp.int32)
     J = jacobian(gather(y.x, geom), geom.two_A0, params.lambda_perp)
     worst = jnp.argmin(J).astype(jnp.int32)
     code = jnp.where((code == OK) & ~(J[worst] > 0), INVERTED, code)
@@ -280,7 +281,7 @@ def describe_failure(status: RunStatus, params: GelParams, integrator: str) -> s
     if code == INVERTED:
         what = f"element {int(status.element)} inverted (J <= 0)"
     else:
-        what = f"non-finite {ERROR_QUANTITIES.get(code, f'quantity (code {code})')}"
+        what = "non-finite " + ", ".join(q for bit, q in ERROR_QUANTITIES.items() if code & bit)
     return (
         f"gLSM run stopped {where}: {what}, integrator {integrator!r}, dt = {float(params.dt):g}."
         " Reduce dt (see the stable-dt table in docs/glsm.md) or the load."

@@ -1,0 +1,224 @@
+r"""Candidate pairs for new bonds: the slot table, its incident lists, and their refresh.
+
+Which pairs may form a bond (MODEL.md s.2, open point; default): any two perimeter
+nodes of different units closer than :math:`r_c` that both have free valence. The
+slot table holds every such pair closer than :math:`r_c + \text{skin}` (so that pairs
+drifting into range between refreshes are already there), every bonded or
+once-bonded pair, and nothing else. It is refreshed every ``refresh_every`` steps
+inside the compiled loop from a jax-md neighbour list of unit centres (allocated
+once on the host, updated under ``jit``): units whose centres are closer than
+:math:`2 \cdot 1.25\Delta + r_c + \text{skin}` contribute their 36 perimeter pairs.
+
+Overflows (more candidates than free slots, more slots at a node than its incident
+capacity, a unit with more neighbours than the list holds) set error bits in the
+state; the driver grows the capacity on the host and retries. Nothing is dropped
+silently.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax_md import partition, space
+
+from . import potentials
+from .lattice import N_PERIM, Topology
+from .state import INCIDENT_OVERFLOW, NEIGHBOUR_OVERFLOW, SLOT_OVERFLOW, BondTable
+
+# A perimeter node is assumed within UNIT_RADIUS of its centre when finding unit pairs.
+UNIT_RADIUS = 1.25
+
+
+def unit_cutoff(r_cut: float, skin: float) -> float:
+    """Centre distance below which two units may hold a candidate pair."""
+    return 2.0 * UNIT_RADIUS + r_cut + skin
+
+
+def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
+    """jax-md dense neighbour list over unit centres (free space, no cell list)."""
+    displacement, _ = space.free()
+    return partition.neighbor_list(
+        displacement,
+        box=1.0,  # unused without a cell list
+        r_cutoff=unit_cutoff(r_cut, skin),
+        dr_threshold=0.0,
+        capacity_multiplier=1.5,
+        disable_cell_list=True,
+        format=partition.Dense,
+    )
+
+
+def incident_lists(i, j, occupied, n_perimeter: int, capacity: int):
+    """Per-node incident slot lists from the slot endpoints (jit-able, no Python loops).
+
+    Returns ``(incident[M, Np], incident_sign[M, Np], rank_i[C], rank_j[C], overflow)``.
+    Entry ``m`` of node ``p`` is ``incident[m, p]`` (rows contiguous, so each of the ``M``
+    gathers reads one row); empty entries hold ``C`` (one past the last slot) and
+    ``sign`` is ``+1`` where the node is the slot's ``j`` end, ``-1`` at its ``i`` end.
+    ``rank_i[s]`` is the entry of slot ``s`` in the list of node ``i[s]``.
+    """
+    C = i.shape[0]
+    ends = jnp.concatenate([i, j])
+    slot = jnp.concatenate([jnp.arange(C), jnp.arange(C)]).astype(jnp.int32)
+    sign = jnp.concatenate([-jnp.ones(C), jnp.ones(C)])
+    valid = jnp.concatenate([occupied, occupied])
+    key = jnp.where(valid, ends, n_perimeter)
+    order = jnp.argsort(key, stable=True)
+    sorted_key = key[order]
+    start = jnp.searchsorted(sorted_key, jnp.arange(n_perimeter + 1), side="left")
+    rank_sorted = jnp.arange(2 * C) - start[sorted_key]
+    rank = jnp.zeros(2 * C, jnp.int32).at[order].set(rank_sorted.astype(jnp.int32))
+    overflow = jnp.any(valid & (rank >= capacity))
+    col = jnp.where(valid & (rank < capacity), ends, n_perimeter)  # out of range: dropped
+    incident = (
+        jnp.full((capacity, n_perimeter), C, jnp.int32).at[rank, col].set(slot, mode="drop")
+    )
+    incident_sign = jnp.zeros((capacity, n_perimeter)).at[rank, col].set(sign, mode="drop")
+    rank = jnp.minimum(rank, capacity - 1)  # in range even on overflow (then flagged)
+    return incident, incident_sign, rank[:C], rank[C:], overflow
+
+
+def table_from_pairs(
+    topology: Topology,
+    bonded_pairs: np.ndarray,
+    candidate_pairs: np.ndarray,
+    capacity: int,
+    incident_capacity: int,
+    dtype,
+) -> BondTable:
+    """Slot table holding ``bonded_pairs`` (connected, labile) then the other candidates."""
+    bonded = {tuple(p) for p in bonded_pairs.tolist()}
+    extra = np.array([p for p in candidate_pairs.tolist() if tuple(p) not in bonded], int)
+    pairs = np.concatenate([bonded_pairs.reshape(-1, 2), extra.reshape(-1, 2)]).astype(np.int32)
+    n = len(pairs)
+    if n > capacity:
+        raise ValueError(f"slot capacity {capacity} is below the {n} pairs of the sample")
+    pad = capacity - n
+    i = np.concatenate([pairs[:, 0], np.zeros(pad, np.int32)])
+    j = np.concatenate([pairs[:, 1], np.zeros(pad, np.int32)])
+    occupied = np.arange(capacity) < n
+    is_bond = np.arange(capacity) < len(bonded_pairs)
+    inc, sign, ri, rj, overflow = incident_lists(
+        jnp.asarray(i), jnp.asarray(j), jnp.asarray(occupied), topology.n_perimeter,
+        incident_capacity,
+    )
+    if bool(overflow):
+        raise ValueError(f"incident capacity {incident_capacity} too small for the sample")
+    return BondTable(
+        i=jnp.asarray(i),
+        j=jnp.asarray(j),
+        occupied=jnp.asarray(occupied),
+        weight=jnp.asarray(is_bond, dtype),
+        labile=jnp.asarray(occupied),
+        bonded=jnp.asarray(is_bond),
+        incident=inc,
+        incident_sign=sign.astype(dtype),
+        rank_i=ri,
+        rank_j=rj,
+    )
+
+
+def _with_incident(bonds: BondTable, occupied, **changes):
+    """``bonds`` with ``changes`` and incident lists rebuilt; returns ``(bonds, overflow)``."""
+    b = bonds.replace(occupied=occupied, **changes)
+    M, Np = bonds.incident.shape
+    incident, sign, rank_i, rank_j, overflow = incident_lists(b.i, b.j, occupied, Np, M)
+    return b.replace(incident=incident, incident_sign=sign.astype(bonds.incident_sign.dtype),
+                     rank_i=rank_i, rank_j=rank_j), overflow
+
+
+def refresh(bonds: BondTable, neighbours, positions, notch, r_keep):
+    r"""Refresh the candidate pairs of the slot table (jit-able; one realisation).
+
+    Keeps every bonded or once-bonded slot and every candidate still closer than
+    ``r_keep`` (:math:`r_c + \text{skin}`), drops the other candidates, and inserts the
+    new perimeter pairs closer than ``r_keep`` (from unit pairs of the updated
+    neighbour list, excluding the ``notch`` unit pair) into free slots in order.
+
+    Returns ``(bonds, neighbours, error_bits)``.
+    """
+    n_units = positions.shape[0]
+    Np = n_units * N_PERIM
+    C = bonds.capacity
+    M = bonds.incident_capacity
+    px, py = potentials.perimeter_components(positions)
+    neighbours = neighbours.update(positions[:, 0, :])
+    err = jnp.where(neighbours.did_buffer_overflow, NEIGHBOUR_OVERFLOW, 0)
+
+    _, _, r_slot = potentials.slot_components(positions, bonds)
+    keep = bonds.occupied & (bonds.bonded | (bonds.weight > 0) | (r_slot < r_keep))
+
+    # Unit pairs (u, v > u) of the neighbour list, compacted; then their 36 node pairs.
+    S = neighbours.idx.shape[1]
+    u = jnp.broadcast_to(jnp.arange(n_units)[:, None], (n_units, S))
+    v = neighbours.idx
+    pair_ok = (v > u) & (v < n_units)
+    pair_ok &= ~(((u == notch[0]) & (v == notch[1])) | ((u == notch[1]) & (v == notch[0])))
+    n_pairs = max(1, (n_units * S) // 2)
+    sel = jnp.nonzero(pair_ok.reshape(-1), size=n_pairs, fill_value=0)[0]
+    sel_ok = jnp.arange(n_pairs) < jnp.sum(pair_ok)
+    pu, pv = u.reshape(-1)[sel], v.reshape(-1)[sel]
+    a = jnp.arange(N_PERIM, dtype=jnp.int32)
+    ci = (N_PERIM * pu[:, None, None] + a[None, :, None] + 0 * a[None, None, :]).reshape(-1)
+    cj = (N_PERIM * pv[:, None, None] + 0 * a[None, :, None] + a[None, None, :]).reshape(-1)
+    ci, cj = ci.astype(jnp.int32), cj.astype(jnp.int32)
+    dx = potentials.take(px, cj) - potentials.take(px, ci)
+    dy = potentials.take(py, cj) - potentials.take(py, ci)
+    in_range = jnp.repeat(sel_ok, N_PERIM * N_PERIM) & (dx * dx + dy * dy < r_keep * r_keep)
+    # Every pair in range must end up in the table, so at most C of them: compact first.
+    err |= jnp.where(jnp.sum(in_range) > C, SLOT_OVERFLOW, 0)
+    hit = jnp.nonzero(in_range, size=C, fill_value=0)[0]
+    hit_ok = jnp.arange(C) < jnp.sum(in_range)
+    ci, cj = ci[hit], cj[hit]
+
+    # Already in the table? Compare with the kept partners in i's incident list.
+    present = jnp.zeros(C, bool)
+    for m in range(M):
+        s = potentials.take(bonds.incident[m], ci)
+        s_c = jnp.minimum(s, C - 1)
+        partner = jnp.where(bonds.i[s_c] == ci, bonds.j[s_c], bonds.i[s_c])
+        present |= (s < C) & keep[s_c] & (partner == cj)
+    new = hit_ok & ~present
+
+    K = ci.shape[0]
+    new_idx = jnp.nonzero(new, size=C, fill_value=K)[0]
+    free_slot = jnp.nonzero(~keep, size=C, fill_value=C)[0]
+    err |= jnp.where(jnp.sum(new) > jnp.sum(~keep), SLOT_OVERFLOW, 0)
+    target = jnp.where(new_idx < K, free_slot, C)  # C is out of range: dropped
+    src = jnp.minimum(new_idx, K - 1)
+
+    def put(base, values):
+        return base.at[target].set(values, mode="drop")
+
+    new_bonds, inc_over = _with_incident(
+        bonds,
+        occupied=put(keep, jnp.ones(C, bool)),
+        i=put(jnp.where(keep, bonds.i, 0), ci[src]),
+        j=put(jnp.where(keep, bonds.j, 0), cj[src]),
+        weight=jnp.where(keep, bonds.weight, 0.0),
+        labile=put(jnp.where(keep, bonds.labile, False), jnp.ones(C, bool)),
+        bonded=jnp.where(keep, bonds.bonded, False),
+    )
+    err |= jnp.where(inc_over, INCIDENT_OVERFLOW, 0)
+    return new_bonds, neighbours, err.astype(jnp.int32)
+
+
+def remove_unit_pair(bonds: BondTable, unit_a, unit_b) -> BondTable:
+    """Empty every slot joining units ``unit_a`` and ``unit_b`` (the notch)."""
+    ua, ub = bonds.i // N_PERIM, bonds.j // N_PERIM
+    cut = ((ua == unit_a) & (ub == unit_b)) | ((ua == unit_b) & (ub == unit_a))
+    new, _ = _with_incident(bonds, occupied=bonds.occupied & ~cut,
+                            weight=jnp.where(cut, 0.0, bonds.weight), bonded=bonds.bonded & ~cut)
+    return new
+
+
+__all__ = [
+    "UNIT_RADIUS",
+    "unit_cutoff",
+    "unit_neighbor_fn",
+    "incident_lists",
+    "table_from_pairs",
+    "refresh",
+    "remove_unit_pair",
+]

@@ -1,0 +1,15 @@
+r"""Explicit (forward) Euler, order 1.
+
+.. math:: y_{n+1} = y_n + \Delta t\, f(t_n, y_n)
+"""
+
+import jax
+
+ORDER = 1
+STAGES = 1
+
+
+def step(vector_field, t, y, args, dt):
+    """One explicit Euler step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree)."""
+    k1 = vector_field(t, y, args)
+    return jax.tree_util.tree_map(lambda y_, k: y_ + dt * k, y, k1)

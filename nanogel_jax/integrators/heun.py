@@ -1,0 +1,19 @@
+r"""Heun's method (explicit trapezoid, RK2), order 2.
+
+.. math::
+    k_1 = f(t_n, y_n),\quad k_2 = f(t_n + \Delta t, y_n + \Delta t\, k_1),\quad
+    y_{n+1} = y_n + \tfrac{\Delta t}{2}(k_1 + k_2)
+"""
+
+import jax
+
+ORDER = 2
+STAGES = 2
+
+
+def step(vector_field, t, y, args, dt):
+    """One Heun step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree)."""
+    tm = jax.tree_util.tree_map
+    k1 = vector_field(t, y, args)
+    k2 = vector_field(t + dt, tm(lambda y_, k: y_ + dt * k, y, k1), args)
+    return tm(lambda y_, a, b: y_ + 0.5 * dt * (a + b), y, k1, k2)

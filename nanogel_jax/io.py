@@ -1,0 +1,133 @@
+"""Run folders: ``result.json`` (parameters, versions, seeds, numbers), arrays in ``.npz``.
+
+A run folder belongs to one command with one set of options. Writing is atomic
+(write to a temporary file, then rename), so an interrupted run never leaves a
+half-written result; :func:`open_run_folder` with ``resume=True`` refuses a folder
+written by a different command or with different options.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MANIFEST = "run.json"
+RESULT = "result.json"
+
+
+class RunFolderError(ValueError):
+    """A run folder cannot be used as asked (exists, or belongs to another command)."""
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the numerical packages, recorded in every result."""
+    import jax
+    import jaxlib
+
+    from . import __version__
+
+    out = {
+        "nanogel_jax": __version__,
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "jaxlib": jaxlib.__version__,
+        "numpy": np.__version__,
+        "backend": jax.default_backend(),
+    }
+    return out
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy/jax scalars and arrays (nested in dicts/lists) to plain JSON types."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if hasattr(obj, "tolist") and not isinstance(obj, (str, bytes)):
+        return to_jsonable(np.asarray(obj).tolist())
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    return obj
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    """Atomically write ``obj`` (made JSON-safe) to ``path``."""
+    path = Path(path)
+    text = json.dumps(to_jsonable(obj), indent=2, sort_keys=False) + "\n"
+    _atomic_write_bytes(path, text.encode())
+    return path
+
+
+def read_json(path: str | Path) -> Any:
+    with open(path) as f:
+        return json.load(f)
+
+
+def write_npz(path: str | Path, **arrays: Any) -> Path:
+    """Atomically write arrays to a compressed ``.npz`` file."""
+    import io as _io
+
+    path = Path(path)
+    buf = _io.BytesIO()
+    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    _atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def open_run_folder(
+    path: str | Path, command: str, options: dict[str, Any], resume: bool = False
+) -> Path:
+    """Create (or, with ``resume``, reopen) the run folder of ``command`` with ``options``.
+
+    Raises :class:`RunFolderError` if the folder already holds a run and ``resume`` is
+    false (nothing is overwritten), or if ``resume`` is true and the folder was written
+    by another command or with other options.
+    """
+    path = Path(path)
+    manifest = path / MANIFEST
+    record = {"command": command, "options": to_jsonable(options)}
+    if manifest.exists():
+        if not resume:
+            raise RunFolderError(
+                f"run folder {path} already holds a run; pass --resume to continue it "
+                "or choose another --out"
+            )
+        old = read_json(manifest)
+        if old.get("command") != command:
+            raise RunFolderError(
+                f"run folder {path} belongs to command {old.get('command')!r}, not {command!r}"
+            )
+        if old.get("options") != record["options"]:
+            diff = sorted(
+                k
+                for k in set(old.get("options", {})) | set(record["options"])
+                if old.get("options", {}).get(k) != record["options"].get(k)
+            )
+            raise RunFolderError(
+                f"run folder {path} was written with different options ({', '.join(diff)})"
+            )
+        return path
+    if resume and path.exists() and any(path.iterdir()):
+        raise RunFolderError(f"--resume given but {path} holds no run manifest ({MANIFEST})")
+    path.mkdir(parents=True, exist_ok=True)
+    write_json(manifest, {**record, "versions": versions()})
+    return path

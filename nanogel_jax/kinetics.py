@@ -1,0 +1,187 @@
+r"""Bell kinetics of the inter-unit bonds: rates in log space and one stochastic step.
+
+Rupture (MODEL.md s.2), tension :math:`F_t = \max(0, \kappa_t(r - a/(2r^2)))`:
+
+.. math:: \log K_r = \log\nu_t + \frac{r_0 F_t}{kT} - U_{0,t},\qquad
+          \nu_t = \sqrt{\kappa_t / m}
+
+(:math:`U_{0,t}` in units of kT). Reform of a broken bond, published form
+(``reform_law="published"``, detailed balance for a Hookean spring)
+
+.. math:: \log K_f = \log K_{f0,t} + \frac{\kappa_t (r - \Delta)(r_0 - (r - \Delta)/2)}{kT}
+
+or the form consistent with the LSM potential (``reform_law="consistent"``)
+
+.. math:: \log K_f = \log K_{f0,t} + \frac{r_0 F_t - (U(r) - U(\Delta))}{kT},
+
+for which :math:`\log K_r - \log K_f = \log(\nu_t/K_{f0,t}) + (U(r) - U(\Delta))/kT - U_{0,t}`.
+
+Per-step probabilities. Default ``scheme="exact"``: a bond is a two-state Markov
+chain, so after :math:`\Delta t` it is connected with probability
+:math:`\pi + (b_0 - \pi)e^{-(K_r + K_f)\Delta t}`, :math:`\pi = K_f/(K_r + K_f)`:
+
+.. math:: p_{break} = (1 - \pi)(1 - e^{-(K_r+K_f)\Delta t}),\quad
+          p_{form} = \pi (1 - e^{-(K_r+K_f)\Delta t}).
+
+Option ``scheme="published"``: :math:`p = 1 - e^{-K\Delta t}` for each rate alone,
+which flips fast pairs on and off every step (MODEL.md s.2). Everything is computed
+from log rates with ``expm1``/``log_sigmoid``, so nothing overflows in float32.
+
+The random draw of slot ``s`` at step ``n`` is ``uniform(fold_in(key, n))[s]``, so
+chunked, resumed and batched runs draw the same numbers.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from . import potentials
+from .params import Params
+from .potentials import take
+from .state import NONFINITE_RATES, BondTable
+
+SCHEMES = ("exact", "published")
+REFORM_LAWS = ("published", "consistent")
+# log(K dt) above which 1 - exp(-K dt) == 1 in float64 already; clipping there is exact.
+_LOG_KDT_MAX = 30.0
+
+
+def tension(r, kappa_b):
+    r""":math:`F_t = \max(0, \kappa_b (r - a/(2r^2)))`, the pulling force of a bond."""
+    return jnp.maximum(0.0, -potentials.lsm_force(r, kappa_b))
+
+
+def log_rupture_rate(r, labile, params: Params):
+    r""":math:`\log K_r = \log\nu + r_0 F_t/kT - U_{0,t}` for bond type ``labile``."""
+    U0 = jnp.where(labile, params.U0_labile, params.U0_stable)
+    log_nu = 0.5 * jnp.log(params.kappa_inter / params.mass)
+    return log_nu + params.r0 * tension(r, params.kappa_inter) / params.kT - U0
+
+
+def log_reform_rate(r, labile, params: Params, reform_law: str = "published"):
+    r""":math:`\log K_f` of a broken bond (``-inf`` where the prefactor is zero)."""
+    prefactor = jnp.where(labile, params.reform_labile, params.reform_stable)
+    log_nu = 0.5 * jnp.log(params.kappa_inter / params.mass)
+    k = params.kappa_inter
+    if reform_law == "published":
+        x = r - 1.0
+        expo = k * x * (params.r0 - 0.5 * x) / params.kT
+    elif reform_law == "consistent":
+        dU = potentials.lsm_energy(r, k) - potentials.lsm_energy(1.0, k)
+        expo = (params.r0 * tension(r, k) - dU) / params.kT
+    else:
+        raise ValueError(f"reform_law must be one of {REFORM_LAWS}, got {reform_law!r}")
+    positive = prefactor > 0
+    log_pref = jnp.log(jnp.where(positive, prefactor, 1.0))
+    return jnp.where(positive, log_nu + log_pref + expo, -jnp.inf)
+
+
+def _log_one_minus_exp_neg_exp(z):
+    r""":math:`\log(1 - e^{-e^z})`, stable for all z (tiny z: :math:`\approx z`)."""
+    zc = jnp.minimum(z, _LOG_KDT_MAX)
+    small = zc < -15.0
+    return jnp.where(small, zc - 0.5 * jnp.exp(jnp.minimum(zc, -15.0)),
+                     jnp.log(-jnp.expm1(-jnp.exp(jnp.maximum(zc, -15.0)))))
+
+
+def log_step_probabilities(log_kr, log_kf, dt, scheme: str = "exact"):
+    """Log-probabilities ``(log p_break, log p_form)`` of one step of length ``dt``."""
+    log_dt = jnp.log(dt)
+    if scheme == "exact":
+        log_k = jnp.logaddexp(log_kr, log_kf)
+        log_relax = _log_one_minus_exp_neg_exp(log_k + log_dt)
+        return (jax.nn.log_sigmoid(log_kr - log_kf) + log_relax,
+                jax.nn.log_sigmoid(log_kf - log_kr) + log_relax)
+    if scheme == "published":
+        return (_log_one_minus_exp_neg_exp(log_kr + log_dt),
+                _log_one_minus_exp_neg_exp(log_kf + log_dt))
+    raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+
+
+def step_probabilities(log_kr, log_kf, dt, scheme: str = "exact"):
+    """Probabilities ``(p_break, p_form)`` in [0, 1] for one step of length ``dt``."""
+    lb, lf = log_step_probabilities(log_kr, log_kf, dt, scheme)
+    return jnp.exp(lb), jnp.exp(lf)
+
+
+def slot_probabilities(r, bonds: BondTable, params: Params, scheme: str, reform_law: str):
+    """``(p_break, p_form)`` of every slot at pair distances ``r``."""
+    log_kr = log_rupture_rate(r, bonds.labile, params)
+    log_kf = log_reform_rate(r, bonds.labile, params, reform_law)
+    return step_probabilities(log_kr, log_kf, params.dt, scheme)
+
+
+def event_probability(r, connected, bonds: BondTable, params: Params, scheme: str,
+                      reform_law: str):
+    r"""Probability of this step's event of every slot: break if connected, else form.
+
+    The same law as :func:`step_probabilities`, evaluated once per slot for the event
+    that can happen (the compiled loop's hot path); in linear space but overflow-free:
+    :math:`\sigma(\pm(\log K_r - \log K_f))\,(1 - e^{-e^{\min(z, 30)}})` with
+    :math:`z = \log((K_r + K_f)\Delta t)`.
+    """
+    log_kr = log_rupture_rate(r, bonds.labile, params)
+    log_kf = log_reform_rate(r, bonds.labile, params, reform_law)
+    log_dt = jnp.log(params.dt)
+    if scheme == "exact":
+        z = jnp.logaddexp(log_kr, log_kf) + log_dt
+        share = jax.nn.sigmoid(jnp.where(connected, log_kr - log_kf, log_kf - log_kr))
+        return share * -jnp.expm1(-jnp.exp(jnp.minimum(z, _LOG_KDT_MAX)))
+    z = jnp.where(connected, log_kr, log_kf) + log_dt
+    return -jnp.expm1(-jnp.exp(jnp.minimum(z, _LOG_KDT_MAX)))
+
+
+def accept_formations(proposed, connected, bonds: BondTable, inter_valence: int):
+    """Formation proposals allowed by the valence cap at both ends of each slot.
+
+    At every node, proposals are taken in incident-list order while the node has free
+    valence (counted before this step's events); a bond forms only if both ends accept.
+    Deterministic, and conservative: a refused proposal simply tries again next step.
+    """
+    M, Np = bonds.incident.shape
+    # One gather per incident entry reads both flags: connected + 2 * proposed.
+    code = jnp.concatenate([connected.astype(jnp.int32) + 2 * proposed.astype(jnp.int32),
+                            jnp.zeros(1, jnp.int32)])
+    at = [take(code, bonds.incident[m]) for m in range(M)]
+    free = inter_valence - sum(c & 1 for c in at)
+    seen = jnp.zeros_like(free)
+    ok_at = []
+    for c in at:  # proposals taken in list order while valence is free
+        p = c >> 1
+        ok_at.append((p > 0) & (seen < free))
+        seen = seen + p
+    ok_flat = jnp.concatenate(ok_at)  # entry m of node n at m * Np + n
+    return (proposed & take(ok_flat, bonds.rank_i * Np + bonds.i)
+            & take(ok_flat, bonds.rank_j * Np + bonds.j))
+
+
+def kinetics_step(
+    bonds: BondTable,
+    r,
+    u,
+    params: Params,
+    *,
+    inter_valence: int,
+    scheme: str = "exact",
+    reform_law: str = "published",
+    reform: bool = True,
+):
+    """One stochastic kinetics step of every slot given pair distances ``r`` and draws ``u``.
+
+    A connected bond breaks with ``p_break`` (and always once stretched past ``r_cut``);
+    a broken or candidate pair closer than ``r_cut`` forms with ``p_form`` if the valence
+    cap allows it at both ends (only when ``reform``). Returns ``(bonds, error_bits)``.
+    """
+    connected = bonds.connected()
+    p = event_probability(r, connected, bonds, params, scheme, reform_law)
+    finite = jnp.all(jnp.isfinite(p))
+    event = u < p
+    breaks = connected & (event | (r >= params.r_cut))
+    stays = connected & ~breaks
+    if reform:
+        proposed = bonds.occupied & ~connected & (r < params.r_cut) & event
+        stays = stays | accept_formations(proposed, connected, bonds, inter_valence)
+    weight = stays.astype(bonds.weight.dtype)
+    new = bonds.replace(weight=weight, bonded=bonds.bonded | stays)
+    return new, jnp.where(finite, 0, NONFINITE_RATES).astype(jnp.int32)

@@ -1,0 +1,259 @@
+r"""The static model: which terms a scene compiles, and the one-step function it builds.
+
+:class:`Model` is the static half of a simulation (hashable by identity, never
+traced): the sample :class:`~nanogel_jax.lattice.Topology`, the integrator, and
+switches that decide at trace time which terms exist (kinetics, reformation, the
+update scheme and reform law, excluded volume, the loading mode). Numbers a user may
+tune live in :class:`~nanogel_jax.params.Params` and are traced.
+
+One step of length :math:`\Delta t` (``make_step``):
+
+1. every ``refresh_every`` steps, refresh the candidate pairs (``candidates.refresh``);
+2. Bell kinetics on the positions at the start of the step, with draws
+   ``uniform(fold_in(key, step))`` (``kinetics.kinetics_step``);
+3. integrate the overdamped motion :math:`\dot x_i = \mu (F_i + F_i^{ext})` with the
+   bonds of step 2 held fixed (RK4 by default);
+4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
+   (never accumulated);
+5. check for non-finite positions; once an error bit is set the state freezes and
+   ``error_step`` keeps the step where it happened.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import candidates, draws, integrators, kinetics, potentials
+from .lattice import Topology, build_topology, initial_bonds
+from .params import Params
+from .state import NONFINITE_POSITIONS, BondTable, NetworkState
+
+LOADINGS = ("free", "stress", "velocity")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Model:
+    """Static configuration of a network simulation (see the module docstring).
+
+    Attributes:
+        topology: the sample.
+        integrator: ``"rk4"`` (default), ``"heun"`` or ``"euler"``.
+        kinetics: Bell rupture/reform on (off: bonds frozen, deterministic dynamics).
+        reform: broken bonds may reform and candidates may form (needs ``kinetics``).
+        scheme: per-step update, ``"exact"`` two-state (default) or ``"published"``.
+        reform_law: ``"published"`` (default) or ``"consistent"`` (see kinetics).
+        excluded_volume: never-bonded pairs closer than r_c repel (default off).
+        loading: ``"free"``, ``"stress"`` (edge forces :math:`\\pm\\sigma H_0` shared
+            by the edge nodes) or ``"velocity"`` (right edge fixed, left edge moved at
+            ``-2V`` in :math:`\\Delta/\\tau`, V in :math:`d/\\tau`).
+        refresh_every: steps between candidate refreshes.
+        skin: candidates are kept up to :math:`r_c + \\text{skin}`.
+        slot_capacity: bond slots (default: 1.25 x the initial pairs, rounded up to 64).
+        incident_capacity: slots per perimeter node.
+        rng: ``"hash"`` (default, counter-based, fused) or ``"threefry"`` (jax.random).
+    """
+
+    topology: Topology
+    integrator: str = "rk4"
+    kinetics: bool = True
+    reform: bool = True
+    scheme: str = "exact"
+    reform_law: str = "published"
+    excluded_volume: bool = False
+    loading: str = "free"
+    refresh_every: int = 50
+    skin: float = 0.2
+    slot_capacity: int | None = None
+    incident_capacity: int = 8
+    rng: str = "hash"
+
+    def __post_init__(self):
+        if self.rng not in draws.IMPLS:
+            raise ValueError(f"rng must be one of {draws.IMPLS}, got {self.rng!r}")
+        if not isinstance(self.topology, Topology):
+            raise TypeError(f"topology must be a Topology, got {type(self.topology).__name__}")
+        integrators.get(self.integrator)
+        if self.scheme not in kinetics.SCHEMES:
+            raise ValueError(f"scheme must be one of {kinetics.SCHEMES}, got {self.scheme!r}")
+        if self.reform_law not in kinetics.REFORM_LAWS:
+            raise ValueError(
+                f"reform_law must be one of {kinetics.REFORM_LAWS}, got {self.reform_law!r}"
+            )
+        if self.loading not in LOADINGS:
+            raise ValueError(f"loading must be one of {LOADINGS}, got {self.loading!r}")
+        if not (isinstance(self.refresh_every, int) and self.refresh_every >= 1):
+            raise ValueError(f"refresh_every must be an integer >= 1, got {self.refresh_every!r}")
+        if not self.skin >= 0:
+            raise ValueError(f"skin must be >= 0, got {self.skin}")
+        if not (isinstance(self.incident_capacity, int) and self.incident_capacity >= 1):
+            raise ValueError(f"incident_capacity must be an integer >= 1, got "
+                             f"{self.incident_capacity!r}")
+        if self.slot_capacity is None:
+            n = len(self.topology.candidate_pairs(self.r_keep))
+            object.__setattr__(self, "slot_capacity", max(64, 64 * math.ceil(1.25 * n / 64)))
+
+    def replace(self, **changes) -> Model:
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def r_keep(self) -> float:
+        return self.topology.r_cut + self.skin
+
+    @functools.cached_property
+    def neighbor_fn(self):
+        return candidates.unit_neighbor_fn(self.topology.r_cut, self.skin)
+
+    @functools.cached_property
+    def neighbours0(self):
+        """Unit neighbour list allocated on the host from the undeformed lattice."""
+        return self.neighbor_fn.allocate(jnp.asarray(self.topology.positions0[:, 0, :]))
+
+    @functools.cached_property
+    def _edge_templates(self):
+        t = self.topology
+        right, left = t.right_edge, t.left_edge
+        force = np.zeros(t.positions0.shape)
+        force[right, 0] = t.height0 / right.sum()
+        force[left, 0] = -t.height0 / left.sum()
+        velocity = np.zeros(t.positions0.shape)
+        velocity[left, 0] = -2.0  # Delta/tau per unit of V (V in d/tau, d = 2 Delta)
+        return force, velocity, (left | right)[..., None]
+
+    def external_force(self, params: Params):
+        r"""Edge forces of the stress loading: total :math:`\pm\sigma H_0` per edge, ``(U,7,2)``."""
+        if self.loading != "stress":
+            return None
+        force, _, _ = self._edge_templates
+        return params.stress * jnp.asarray(force, dtype=jnp.result_type(params.stress, float))
+
+    def vector_field(self, t, positions, args):
+        r"""Overdamped velocity :math:`\mu (F + F^{ext})`; clamped nodes move as prescribed."""
+        bonds, params = args
+        f = potentials.network_forces(positions, bonds, params, self.excluded_volume)
+        ext = self.external_force(params)
+        if ext is not None:
+            f = f + ext.astype(f.dtype)
+        v = params.mobility * f
+        if self.loading == "velocity":
+            _, vel, clamped = self._edge_templates
+            v = jnp.where(clamped, params.speed * jnp.asarray(vel, v.dtype), v)
+        return v
+
+    def clamp(self, positions, reference, step, params: Params):
+        """Clamped nodes at ``reference + v * step * dt`` (from the counter, never summed)."""
+        if self.loading != "velocity":
+            return positions
+        _, vel, clamped = self._edge_templates
+        t = step.astype(positions.dtype) * params.dt
+        return jnp.where(clamped, reference + params.speed * t * jnp.asarray(vel, positions.dtype),
+                         positions)
+
+    def energy(self, positions, bonds: BondTable, params: Params):
+        """Total energy: network plus the potential of the constant edge forces."""
+        e = potentials.network_energy(positions, bonds, params, self.excluded_volume)
+        ext = self.external_force(params)
+        if ext is not None:
+            e = e - jnp.sum(ext * positions)
+        return e
+
+
+def make_model(rows: int, cols: int, **options) -> Model:
+    """Build a :class:`Model` for a ``rows x cols`` sample.
+
+    ``options`` are split between :func:`~nanogel_jax.lattice.build_topology` (``row_gap``,
+    ``valence``, ``intra_counts``, ``pick_order``, ``r_cut``) and :class:`Model`.
+    """
+    topo_keys = {"row_gap", "valence", "intra_counts", "pick_order", "r_cut"}
+    topo = build_topology(rows, cols, **{k: v for k, v in options.items() if k in topo_keys})
+    return Model(topo, **{k: v for k, v in options.items() if k not in topo_keys})
+
+
+def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
+    """The undeformed sample of realisation ``seed``, all initial bonds labile and connected.
+
+    Preparation step 1 (MODEL.md s.3): bonds from :func:`~nanogel_jax.lattice.initial_bonds`
+    (seeded tie-breaks), plus the other candidate pairs closer than r_c + skin.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    dtype = jnp.zeros(()).dtype if dtype is None else jnp.dtype(dtype)
+    topo = model.topology
+    bonds = candidates.table_from_pairs(
+        topo, initial_bonds(topo, int(seed)), topo.candidate_pairs(model.r_keep),
+        model.slot_capacity, model.incident_capacity, dtype,
+    )
+    positions = jnp.asarray(topo.positions0, dtype)
+    return NetworkState(
+        positions=positions,
+        reference=positions,
+        bonds=bonds,
+        neighbours=model.neighbours0,
+        notch=jnp.array([-1, -1], jnp.int32),
+        step=jnp.array(0, jnp.int32),
+        key=jax.random.PRNGKey(int(seed)),
+        error=jnp.array(0, jnp.int32),
+        error_step=jnp.array(-1, jnp.int32),
+    )
+
+
+def stack_states(states: list[NetworkState]) -> NetworkState:
+    """Stack realisations along a new leading (batch) axis."""
+    return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+
+
+def make_step(model: Model, replay: bool = False):
+    """Build ``step(state, params, refresh_now[, weight]) -> state`` for one realisation.
+
+    ``refresh_now`` is a scalar bool shared by the whole batch (so ``lax.cond`` stays a
+    real branch under ``vmap``). With ``replay=True`` the kinetics is replaced by the
+    recorded connected weights ``weight`` of this step (no random draws).
+    """
+    integrator = integrators.get(model.integrator)
+    use_kinetics = model.kinetics or replay
+    refreshing = use_kinetics and model.reform
+    inter_valence = model.topology.inter_valence
+
+    def step(state: NetworkState, params: Params, refresh_now, weight=None):
+        bonds, neighbours, err = state.bonds, state.neighbours, jnp.int32(0)
+        if refreshing:
+            def do_refresh(args):
+                b, n = args
+                return candidates.refresh(b, n, state.positions, state.notch, params.r_cut
+                                          + model.skin)
+
+            def no_refresh(args):
+                return args[0], args[1], jnp.int32(0)
+
+            bonds, neighbours, err = jax.lax.cond(refresh_now, do_refresh, no_refresh,
+                                                  (bonds, neighbours))
+        if replay:
+            bonds = bonds.replace(weight=weight.astype(bonds.weight.dtype),
+                                  bonded=bonds.bonded | (weight > 0.5))
+        elif model.kinetics:
+            _, r = potentials.slot_vectors(state.positions, bonds)
+            u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)
+            bonds, kerr = kinetics.kinetics_step(
+                bonds, r, u, params, inter_valence=inter_valence, scheme=model.scheme,
+                reform_law=model.reform_law, reform=model.reform,
+            )
+            err = err | kerr
+        t = state.step.astype(state.positions.dtype) * params.dt
+        positions = integrator.step(model.vector_field, t, state.positions, (bonds, params),
+                                    params.dt)
+        positions = model.clamp(positions, state.reference, state.step + 1, params)
+        err = err | jnp.where(jnp.all(jnp.isfinite(positions)), 0, NONFINITE_POSITIONS)
+        new = state.replace(
+            positions=positions, bonds=bonds, neighbours=neighbours, step=state.step + 1,
+            error=err.astype(jnp.int32),
+            error_step=jnp.where(err != 0, state.step, state.error_step),
+        )
+        frozen = state.error != 0
+        return jax.tree_util.tree_map(lambda old, nw: jnp.where(frozen, old, nw), state, new)
+
+    return step

@@ -1,0 +1,151 @@
+r"""Traced parameters: every number a user may tune, differentiate or sweep.
+
+:class:`Params` is a pytree whose leaves are all traced, so ``jax.grad`` reaches each
+of them and changing a value between calls of a compiled run never recompiles.
+Units (MODEL.md): length :math:`\Delta` (the equilibrium node distance, so
+:math:`a = 2\Delta^3 = 2`), stiffness :math:`\kappa`, mobility :math:`\mu`, time
+:math:`\tau = 1/(\mu\kappa)`; energies in :math:`\kappa\Delta^2`; stresses in
+:math:`\kappa` (force per length in 2-D).
+
+Defaults and where they come from
+---------------------------------
+=====================  =========  ==========================================================
+field                  default    provenance
+=====================  =========  ==========================================================
+kappa                  1.0        unit of stiffness (intra-unit springs)
+kappa_inter            1/6        MODEL.md s.1: inter-unit springs six times weaker
+r_cut                  2.0        MODEL.md s.1: cut-off :math:`r_c = 2\Delta`
+r0                     0.2        MODEL.md s.2: Bell activation length :math:`0.2\Delta`
+U0_labile              100        MODEL.md s.2: barrier in units of kT
+U0_stable              140        MODEL.md s.2: barrier in units of kT
+kT                     2.8e-4     open point; mid-window of the trial calibration
+                                  (2.5e-4..3.1e-4 :math:`\kappa\Delta^2`), see docs
+mass                   1.0        MODEL.md s.2: :math:`\nu_t = \sqrt{\kappa_t/m}`, m = 1
+reform_labile          1.0        open point: labile reform prefactor
+                                  :math:`K_{f0,l} = 1.0\,\nu_l` (in units of :math:`\nu_l`)
+reform_stable          0.0        open point: stable bonds do not reform
+                                  (:math:`K_{f0,s} = 0`, in units of :math:`\nu_s`)
+mobility               1.0        unit of mobility :math:`\mu`
+dt                     0.01       MODEL.md s.1: :math:`\Delta t = 10^{-2}\tau`
+P                      0.8        stable fraction assigned at preparation
+stress                 0.0        applied tensile stress :math:`\sigma/\kappa` (creep scene)
+speed                  0.0        pulling speed V in :math:`d/\tau`, :math:`d = 2\Delta`
+=====================  =========  ==========================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Length unit Delta = 1, so the LSM constant a = 2 Delta^3 (minimum of U at r = Delta).
+LSM_A = 2.0
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """Every tunable number of the network model (a pytree; all leaves traced).
+
+    See the module docstring for units, defaults and their provenance.
+    """
+
+    kappa: Any = 1.0
+    kappa_inter: Any = 1.0 / 6.0
+    r_cut: Any = 2.0
+    r0: Any = 0.2
+    U0_labile: Any = 100.0
+    U0_stable: Any = 140.0
+    kT: Any = 2.8e-4
+    mass: Any = 1.0
+    reform_labile: Any = 1.0
+    reform_stable: Any = 0.0
+    mobility: Any = 1.0
+    dt: Any = 0.01
+    P: Any = 0.8
+    stress: Any = 0.0
+    speed: Any = 0.0
+
+    def replace(self, **changes: Any) -> Params:
+        """A copy with ``changes`` applied (unknown names raise ``TypeError``)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise TypeError(
+                f"unknown parameter(s) {sorted(unknown)}; Params fields are "
+                f"{[f.name for f in dataclasses.fields(self)]}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    def astype(self, dtype: Any) -> Params:
+        """All leaves as arrays of ``dtype`` (e.g. ``jnp.float64`` with x64 enabled)."""
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), self)
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain floats (for result files); leaves must be concrete scalars."""
+        return {f.name: float(np.asarray(getattr(self, f.name))) for f in dataclasses.fields(self)}
+
+    @property
+    def nu_inter(self):
+        r"""Attempt frequency :math:`\nu = \sqrt{\kappa_{inter}/m}` (both bond types)."""
+        return jnp.sqrt(self.kappa_inter / self.mass)
+
+
+# (lower, upper, lower_inclusive, upper_inclusive) for every field.
+_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "kappa": (0.0, math.inf, False, False),
+    "kappa_inter": (0.0, math.inf, True, False),
+    "r_cut": (1.0, math.inf, False, False),
+    "r0": (0.0, math.inf, True, False),
+    "U0_labile": (-math.inf, math.inf, False, False),
+    "U0_stable": (-math.inf, math.inf, False, False),
+    "kT": (0.0, math.inf, False, False),
+    "mass": (0.0, math.inf, False, False),
+    "reform_labile": (0.0, math.inf, True, False),
+    "reform_stable": (0.0, math.inf, True, False),
+    "mobility": (0.0, math.inf, False, False),
+    "dt": (0.0, math.inf, False, False),
+    "P": (0.0, 1.0, True, True),
+    "stress": (0.0, math.inf, True, False),
+    "speed": (0.0, math.inf, True, False),
+}
+
+
+def _describe(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
+    left = "[" if lo_in else "("
+    right = "]" if hi_in else ")"
+    return f"{left}{lo:g}, {hi:g}{right}"
+
+
+def validate(params: Params) -> Params:
+    """Check every concrete leaf of ``params`` against its allowed range.
+
+    Raises ``TypeError`` for a non-numeric or non-scalar leaf and ``ValueError`` naming
+    the field and its allowed range otherwise. Traced leaves (inside ``jit``) are
+    skipped: validation happens at the public entry points, before compilation.
+    """
+    if not isinstance(params, Params):
+        raise TypeError(f"params must be a nanogel_jax.Params, got {type(params).__name__}")
+    for name, (lo, hi, lo_in, hi_in) in _RANGES.items():
+        value = getattr(params, name)
+        if isinstance(value, jax.core.Tracer):
+            continue
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"parameter {name} must be a real number, got {value!r}") from None
+        if arr.ndim != 0:
+            raise TypeError(f"parameter {name} must be a scalar, got shape {arr.shape}")
+        x = float(arr)
+        ok = np.isfinite(x)
+        ok = ok and (x > lo or (lo_in and x == lo)) and (x < hi or (hi_in and x == hi))
+        if not ok:
+            raise ValueError(
+                f"parameter {name} = {x!r} is outside its allowed range "
+                f"{_describe(lo, hi, lo_in, hi_in)}"
+            )
+    return params

@@ -1,0 +1,78 @@
+"""Matplotlib drawings: network snapshots (more plots are added by the scenes)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .model import Model
+from .state import NetworkState
+
+
+def _agg():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw_sample(model: Model, state: NetworkState, ax=None, title: str | None = None,
+                show_broken: bool = False):
+    """Draw nodes, intra springs (grey), stable bonds (dark) and labile bonds (light).
+
+    ``state`` is one realisation. Returns the matplotlib ``Axes``.
+    """
+    plt = _agg()
+    from matplotlib.collections import LineCollection
+
+    if np.ndim(state.step) != 0:
+        raise ValueError("draw_sample draws one realisation; index the batch first")
+    pos = np.asarray(state.positions)
+    if ax is None:
+        t = model.topology
+        _, ax = plt.subplots(figsize=(min(14, 1.0 + 0.55 * t.cols * 3 / 2),
+                                      min(10, 1.0 + 0.55 * t.rows * 3.03 / 2)))
+    centre, perim = pos[:, :1, :], pos[:, 1:, :]
+    spokes = np.stack([np.broadcast_to(centre, perim.shape), perim], axis=2).reshape(-1, 2, 2)
+    ring = np.stack([perim, np.roll(perim, -1, axis=1)], axis=2).reshape(-1, 2, 2)
+    ax.add_collection(LineCollection(np.concatenate([spokes, ring]), colors="0.75", lw=0.6))
+    b = state.bonds
+    pp = pos[:, 1:, :].reshape(-1, 2)
+    i, j = np.asarray(b.i), np.asarray(b.j)
+    conn = np.asarray(b.connected())
+    labile = np.asarray(b.labile)
+    segs = np.stack([pp[i], pp[j]], axis=1)
+    if show_broken:
+        broken = np.asarray(b.occupied) & np.asarray(b.bonded) & ~conn
+        ax.add_collection(LineCollection(segs[broken], colors="tab:red", lw=0.5, linestyles=":"))
+    ax.add_collection(LineCollection(segs[conn & ~labile], colors="#1f3b73", lw=1.6,
+                                     label=f"stable ({int((conn & ~labile).sum())})"))
+    ax.add_collection(LineCollection(segs[conn & labile], colors="#7fb3ff", lw=1.6,
+                                     label=f"labile ({int((conn & labile).sum())})"))
+    ax.plot(pos[..., 0].ravel(), pos[..., 1].ravel(), ".", ms=1.5, color="0.3")
+    notch = np.asarray(state.notch)
+    if notch[0] >= 0:
+        c = pos[notch, 0, :].mean(axis=0)
+        ax.plot(c[0], c[1] - 1.2, "v", color="tab:red", ms=6, label="notch")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel(r"x / $\Delta$")
+    ax.set_ylabel(r"y / $\Delta$")
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def save(fig_or_ax, path) -> None:
+    """Save a figure (or the figure of an axes) as PNG and close it."""
+    plt = _agg()
+    fig = fig_or_ax.figure if hasattr(fig_or_ax, "figure") and not hasattr(fig_or_ax, "savefig") \
+        else fig_or_ax
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+__all__ = ["draw_sample", "save"]

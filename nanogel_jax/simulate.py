@@ -1,0 +1,275 @@
+r"""The one ``lax.scan`` driver: chunks, recorders every k steps, errors and overflow.
+
+:func:`run` advances one realisation, or a batch of them (states stacked along a
+leading axis, ``vmap`` inside the compiled call), by ``n_steps`` steps. It records the
+chosen observables every ``record_every`` steps without keeping every step in
+memory, runs in host chunks of ``chunk_steps`` (for progress and bounded device
+memory), and turns error bits into exceptions at the chunk boundary:
+
+* an overflow of a fixed capacity (bond slots, incident lists, unit neighbours) grows
+  that capacity on the host and reruns the chunk from its start (jax-md's
+  ``allocate`` cannot run under ``jit``/``vmap``: jax-md issues 101, 192);
+* non-finite positions or rates raise :class:`NonFiniteError` naming the quantity, the
+  step and the realisation. Nothing returns NaNs silently.
+
+Optionally the connected state of every slot after every step is recorded
+(``record_events``) and can be replayed (``replay_events``): the replayed run makes no
+random draws, so its continuous dynamics can be differentiated or finite-differenced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import Counter
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import candidates
+from . import observables as observables_lib
+from .model import Model, make_step
+from .params import Params, validate
+from .state import (
+    INCIDENT_OVERFLOW,
+    NEIGHBOUR_OVERFLOW,
+    OVERFLOW_BITS,
+    SLOT_OVERFLOW,
+    NetworkState,
+    describe_error,
+)
+
+_TRACES: Counter = Counter()
+
+
+def trace_count() -> int:
+    """How many times a chunk function has been traced (compiled) in this process."""
+    return sum(_TRACES.values())
+
+
+class NonFiniteError(FloatingPointError):
+    """A run produced non-finite values; the message names the quantity and the step."""
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """What a run recorded.
+
+    Attributes:
+        records: observable name -> array ``(n_records, ...)``, or ``(batch, n_records,
+            ...)`` for a batch; record ``k`` is taken after step ``(k + 1) * record_every``
+            of the run.
+        events: connected state of every slot after every step, ``(n_steps, C)`` (batched:
+            ``(batch, n_steps, C)``), if recorded.
+        record_every: steps between records.
+    """
+
+    records: dict[str, np.ndarray]
+    events: np.ndarray | None
+    record_every: int
+
+
+def _params_axes(params: Params):
+    return jax.tree_util.tree_map(lambda x: 0 if jnp.ndim(x) > 0 else None, params)
+
+
+def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, ...],
+              record_events: bool, replay: bool, batched: bool, params_axes):
+    cache = model.__dict__.setdefault("_chunk_cache", {})
+    key = (n_steps, record_every, names, record_events, replay, batched,
+           jax.tree_util.tree_structure(params_axes), tuple(jax.tree_util.tree_leaves(
+               params_axes, is_leaf=lambda x: x is None)))
+    if key in cache:
+        return cache[key]
+    step = make_step(model, replay=replay)
+    obs = observables_lib.get(names)
+    n_records = n_steps // record_every
+
+    def chunk(state, params, start, events):
+        _TRACES[id(model)] += 1
+
+        def one(st, xs):
+            g, w = xs
+            st = step(st, params, g % model.refresh_every == 0, w)
+            return st, (st.bonds.connected() if record_events else None)
+
+        def record(st, xs):
+            st, ev = jax.lax.scan(one, st, xs)
+            return st, ({n: f(model, st, params) for n, f in obs.items()}, ev)
+
+        g = (start + jnp.arange(n_steps, dtype=jnp.int32)).reshape(n_records, record_every)
+        w = None if events is None else events.reshape(n_records, record_every, -1)
+        state, (recs, ev) = jax.lax.scan(record, state, (g, w))
+        if ev is not None:
+            ev = ev.reshape(n_steps, -1)
+        return state, recs, ev
+
+    if batched:
+        chunk = jax.vmap(chunk, in_axes=(0, params_axes, None, 0 if replay else None))
+    fn = jax.jit(chunk)
+    cache[key] = fn
+    return fn
+
+
+def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
+    """Enlarge whichever capacity ``error`` says overflowed (host side, outside ``jit``)."""
+    bonds = state.bonds
+    batch = state.step.shape  # () or (B,)
+    if error & SLOT_OVERFLOW:
+        C = bonds.capacity
+        extra = max(64, 64 * math.ceil(0.5 * C / 64))
+        pad = [(0, 0)] * len(batch) + [(0, extra)]
+        bonds = bonds.replace(
+            i=jnp.pad(bonds.i, pad), j=jnp.pad(bonds.j, pad),
+            occupied=jnp.pad(bonds.occupied, pad), weight=jnp.pad(bonds.weight, pad),
+            labile=jnp.pad(bonds.labile, pad), bonded=jnp.pad(bonds.bonded, pad),
+            rank_i=jnp.pad(bonds.rank_i, pad), rank_j=jnp.pad(bonds.rank_j, pad),
+        )
+    M = bonds.incident_capacity + (4 if error & INCIDENT_OVERFLOW else 0)
+    if error & (SLOT_OVERFLOW | INCIDENT_OVERFLOW):
+        fn = lambda b: candidates.incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1], M)
+        for _ in batch:
+            fn = jax.vmap(fn)
+        inc, sign, ri, rj, _ = fn(bonds)
+        bonds = bonds.replace(incident=inc, incident_sign=sign.astype(bonds.weight.dtype),
+                              rank_i=ri, rank_j=rj)
+    neighbours = state.neighbours
+    if error & NEIGHBOUR_OVERFLOW:
+        centres = state.positions.reshape((-1,) + state.positions.shape[-3:])[0, :, 0, :]
+        extra = max(4, neighbours.idx.shape[-1] // 2)
+        fresh = model.neighbor_fn.allocate(centres, extra_capacity=extra)
+        neighbours = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, batch + x.shape), fresh)
+    return state.replace(bonds=bonds, neighbours=neighbours)
+
+
+def _check_int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def check_state(model: Model, state: NetworkState) -> None:
+    """Raise ``ValueError`` if ``state`` does not fit ``model`` (shapes, dtype)."""
+    if not isinstance(state, NetworkState):
+        raise TypeError(f"state must be a NetworkState, got {type(state).__name__}")
+    expected = (model.topology.n_units, 7, 2)
+    shape = tuple(np.shape(state.positions))
+    if shape[-3:] != expected or len(shape) not in (3, 4):
+        raise ValueError(
+            f"state.positions must have shape {expected} (or (batch, *{expected})) for a "
+            f"{model.topology.rows}x{model.topology.cols} sample, got {shape}"
+        )
+
+
+def run(
+    model: Model,
+    state: NetworkState,
+    params: Params,
+    n_steps: int,
+    *,
+    record_every: int | None = None,
+    observables: tuple[str, ...] = (),
+    record_events: bool = False,
+    replay_events: np.ndarray | None = None,
+    chunk_steps: int | None = None,
+    progress: bool | Any = False,
+    max_grow: int = 6,
+) -> tuple[NetworkState, Trajectory]:
+    """Advance ``state`` by ``n_steps`` steps of ``model`` with ``params``.
+
+    Args:
+        model: the static model.
+        state: one realisation, or a batch stacked along a leading axis.
+        params: traced parameters; a leaf with a leading batch axis is swept per member.
+        n_steps: steps to take (a multiple of ``record_every``).
+        record_every: steps between records (default ``n_steps``: one record at the end).
+        observables: names from :data:`nanogel_jax.observables.OBSERVABLES`.
+        record_events: also return the connected state of every slot after every step.
+        replay_events: events of an earlier run to replay instead of the kinetics.
+        chunk_steps: steps per compiled call (default: all; a multiple of ``record_every``).
+        progress: show a tqdm progress bar over chunks (or pass a tqdm instance).
+        max_grow: how many capacity growths to allow before giving up.
+
+    Returns:
+        ``(state, trajectory)``.
+    """
+    check_state(model, state)
+    if all(jnp.ndim(x) == 0 for x in jax.tree_util.tree_leaves(params)):
+        validate(params)
+    n_steps = _check_int("n_steps", n_steps, 1)
+    record_every = n_steps if record_every is None else _check_int("record_every", record_every, 1)
+    if n_steps % record_every:
+        raise ValueError(f"n_steps ({n_steps}) must be a multiple of record_every ({record_every})")
+    chunk_steps = n_steps if chunk_steps is None else _check_int("chunk_steps", chunk_steps, 1)
+    chunk_steps = min(chunk_steps, n_steps)
+    if chunk_steps % record_every:
+        raise ValueError(
+            f"chunk_steps ({chunk_steps}) must be a multiple of record_every ({record_every})"
+        )
+    names = tuple(observables)
+    observables_lib.get(names)
+    batched = np.ndim(state.step) == 1
+    replay = replay_events is not None
+    if replay:
+        replay_events = np.asarray(replay_events, bool)
+        want = (n_steps,) if not batched else (np.shape(state.step)[0], n_steps)
+        if replay_events.shape[:-1] != want:
+            raise ValueError(f"replay_events must have shape {want + ('C',)}, got "
+                             f"{replay_events.shape}")
+        while replay_events.shape[-1] > state.bonds.capacity:
+            state = grow(model, state, SLOT_OVERFLOW)
+    axes = _params_axes(params)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = progress if not isinstance(progress, bool) else tqdm(total=n_steps, unit="step")
+    recs_all: list[dict] = []
+    events_all: list[np.ndarray] = []
+    done, grows = 0, 0
+    start0 = int(np.max(np.asarray(state.step)))
+    while done < n_steps:
+        n = min(chunk_steps, n_steps - done)
+        fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes)
+        ev_in = None
+        if replay:
+            ev_in = jnp.asarray(replay_events[..., done:done + n, :state.bonds.capacity])
+        new, recs, ev = fn(state, params, jnp.int32(start0 + done), ev_in)
+        error = np.asarray(new.error)
+        codes = np.bitwise_or.reduce(error.ravel()) if error.size else 0
+        if codes & OVERFLOW_BITS:
+            if grows >= max_grow:
+                raise RuntimeError(f"capacity still overflowing after {grows} growths: "
+                                   f"{describe_error(int(codes))}")
+            state = grow(model, state, int(codes & OVERFLOW_BITS))
+            grows += 1
+            continue
+        if codes:
+            where = np.argwhere(error.reshape(-1) != 0)[0, 0]
+            step_at = int(np.asarray(new.error_step).reshape(-1)[where])
+            member = f" in realisation {where} of the batch" if batched else ""
+            raise NonFiniteError(f"{describe_error(int(codes))} at step {step_at}{member} "
+                                 f"(dt = {params.dt}); reduce dt or check the parameters")
+        state = new
+        recs_all.append(jax.tree_util.tree_map(np.asarray, recs))
+        if record_events:
+            events_all.append(np.asarray(ev))
+        done += n
+        if bar is not None:
+            bar.update(n)
+    if bar is not None and isinstance(progress, bool):
+        bar.close()
+    axis = 1 if batched else 0
+    records = {k: np.concatenate([r[k] for r in recs_all], axis=axis) for k in names}
+    events = None
+    if record_events:
+        C = state.bonds.capacity
+        padded = [np.pad(e, [(0, 0)] * (e.ndim - 1) + [(0, C - e.shape[-1])]) for e in events_all]
+        events = np.concatenate(padded, axis=axis)
+    return state, Trajectory(records=records, events=events, record_every=record_every)
+

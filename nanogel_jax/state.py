@@ -1,0 +1,133 @@
+r"""Dynamic state: node positions, the bond-slot table, step counter, key, error code.
+
+Bonds live in a table of fixed capacity ``C`` (slots), so breaking, forming or
+refreshing candidate pairs never changes a shape:
+
+* ``i, j`` -- perimeter indices of the slot's pair (``i < j``; empty slots hold 0, 0);
+* ``occupied`` -- the slot holds a pair (a bond, a broken bond or a candidate);
+* ``weight`` -- connected weight :math:`w \in [0, 1]` the force code multiplies by
+  (the stochastic kinetics keeps it 0 or 1; a relaxed mode may carry probabilities);
+* ``labile`` -- bond type (stable bonds exist only from preparation; a bond formed
+  during a run is labile);
+* ``bonded`` -- the pair has been bonded at some time, so when broken it repels
+  (MODEL.md s.1); a candidate that has never bonded exerts no force unless
+  excluded volume is on.
+
+For gathers without scatters, every perimeter node also carries its incident list
+``incident[m, p]`` (slot indices, ``C`` for an empty entry, of capacity ``M``) with
+``incident_sign = +1`` where the node is ``j`` and ``-1`` where it is ``i``, and each
+slot knows its position in the lists of its two nodes (``rank_i``, ``rank_j``).
+These are derived from ``i, j`` at every candidate refresh.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Error bits (an int32 bitmask in NetworkState.error).
+NONFINITE_POSITIONS = 1
+NONFINITE_RATES = 2
+SLOT_OVERFLOW = 4
+INCIDENT_OVERFLOW = 8
+NEIGHBOUR_OVERFLOW = 16
+OVERFLOW_BITS = SLOT_OVERFLOW | INCIDENT_OVERFLOW | NEIGHBOUR_OVERFLOW
+
+ERROR_NAMES = {
+    NONFINITE_POSITIONS: "node positions became non-finite",
+    NONFINITE_RATES: "bond rates/probabilities became non-finite",
+    SLOT_OVERFLOW: "bond-slot table overflowed (more candidate pairs than slots)",
+    INCIDENT_OVERFLOW: "a node has more bond slots than its incident-list capacity",
+    NEIGHBOUR_OVERFLOW: "the unit neighbour list overflowed its capacity",
+}
+
+
+def describe_error(code: int) -> str:
+    """Human-readable list of the bits set in an error ``code``."""
+    names = [msg for bit, msg in ERROR_NAMES.items() if code & bit]
+    return "; ".join(names) if names else "no error"
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class BondTable:
+    """Fixed-capacity bond slots and the per-node incident lists (see module docstring).
+
+    Shapes: ``C`` slots, ``Np`` perimeter nodes, ``M`` incident entries per node.
+    """
+
+    i: Any  # int32[C]
+    j: Any  # int32[C]
+    occupied: Any  # bool[C]
+    weight: Any  # float[C]
+    labile: Any  # bool[C]
+    bonded: Any  # bool[C]
+    incident: Any  # int32[M, Np]
+    incident_sign: Any  # float[M, Np]
+    rank_i: Any  # int32[C]
+    rank_j: Any  # int32[C]
+
+    @property
+    def capacity(self) -> int:
+        return self.i.shape[-1]
+
+    @property
+    def incident_capacity(self) -> int:
+        return self.incident.shape[-2]
+
+    def connected(self):
+        return self.occupied & (self.weight > 0.5)
+
+    def replace(self, **changes: Any) -> BondTable:
+        return dataclasses.replace(self, **changes)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class NetworkState:
+    """Everything that changes during a run (a pytree; vmap adds a leading batch axis).
+
+    Attributes:
+        positions: ``(n_units, 7, 2)`` node positions.
+        reference: ``(n_units, 7, 2)`` positions at step 0 of the current phase
+            (clamped nodes are placed from it and the step counter).
+        bonds: the :class:`BondTable`.
+        neighbours: unit neighbour list (jax-md ``NeighborList``) used to refresh
+            candidate pairs.
+        notch: ``(2,)`` int32 units whose bonds are removed and may not reform
+            (``-1, -1`` for no notch).
+        step: int32 step counter of the current phase; time is ``step * dt``.
+        key: PRNG key of the realisation; step ``n`` draws from ``fold_in(key, n)``.
+        error: int32 bitmask (see ``ERROR_NAMES``); the state freezes once it is set.
+        error_step: step at which the first error occurred (-1 if none).
+    """
+
+    positions: Any
+    reference: Any
+    bonds: BondTable
+    neighbours: Any
+    notch: Any
+    step: Any
+    key: Any
+    error: Any
+    error_step: Any
+
+    def replace(self, **changes: Any) -> NetworkState:
+        return dataclasses.replace(self, **changes)
+
+
+def bond_counts(bonds: BondTable) -> dict[str, Any]:
+    """Connected bonds in total, stable and labile (works on batched tables)."""
+    conn = bonds.connected()
+    n_labile = jnp.sum(conn & bonds.labile, axis=-1)
+    n_total = jnp.sum(conn, axis=-1)
+    return {"total": n_total, "stable": n_total - n_labile, "labile": n_labile}
+
+
+def to_numpy(tree: Any) -> Any:
+    """Copy a pytree of device arrays to numpy."""
+    return jax.tree_util.tree_map(np.asarray, tree)

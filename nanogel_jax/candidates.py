@@ -60,15 +60,15 @@ def incident_lists(i, j, occupied, n_perimeter: int, capacity: int):
     """
     C = i.shape[0]
     ends = jnp.concatenate([i, j])
-    slot = jnp.concatenate([jnp.arange(C), jnp.arange(C)]).astype(jnp.int32)
+    slot = jnp.concatenate([jnp.arange(C, dtype=jnp.int32), jnp.arange(C, dtype=jnp.int32)])
     sign = jnp.concatenate([-jnp.ones(C), jnp.ones(C)])
     valid = jnp.concatenate([occupied, occupied])
     key = jnp.where(valid, ends, n_perimeter)
     order = jnp.argsort(key, stable=True)
     sorted_key = key[order]
     start = jnp.searchsorted(sorted_key, jnp.arange(n_perimeter + 1), side="left")
-    rank_sorted = jnp.arange(2 * C) - start[sorted_key]
-    rank = jnp.zeros(2 * C, jnp.int32).at[order].set(rank_sorted.astype(jnp.int32))
+    rank_sorted = (jnp.arange(2 * C) - start[sorted_key]).astype(jnp.int32)
+    rank = jnp.zeros(2 * C, jnp.int32).at[order].set(rank_sorted)
     overflow = jnp.any(valid & (rank >= capacity))
     col = jnp.where(valid & (rank < capacity), ends, n_perimeter)  # out of range: dropped
     incident = (

@@ -113,7 +113,7 @@ def slot_probabilities(r, bonds: BondTable, params: Params, scheme: str, reform_
 
 
 def event_probability(r, connected, bonds: BondTable, params: Params, scheme: str,
-                      reform_law: str):
+                      reform_law: str, reform: bool = True):
     r"""Probability of this step's event of every slot: break if connected, else form.
 
     The same law as :func:`step_probabilities`, evaluated once per slot for the event
@@ -122,6 +122,8 @@ def event_probability(r, connected, bonds: BondTable, params: Params, scheme: st
     :math:`z = \log((K_r + K_f)\Delta t)`.
     """
     log_kr = log_rupture_rate(r, bonds.labile, params)
+    if not reform:  # no reformation at all: rupture is a plain Poisson clock
+        return -jnp.expm1(-jnp.exp(jnp.minimum(log_kr + jnp.log(params.dt), _LOG_KDT_MAX)))
     log_kf = log_reform_rate(r, bonds.labile, params, reform_law)
     log_dt = jnp.log(params.dt)
     if scheme == "exact":
@@ -174,7 +176,7 @@ def kinetics_step(
     cap allows it at both ends (only when ``reform``). Returns ``(bonds, error_bits)``.
     """
     connected = bonds.connected()
-    p = event_probability(r, connected, bonds, params, scheme, reform_law)
+    p = event_probability(r, connected, bonds, params, scheme, reform_law, reform)
     finite = jnp.all(jnp.isfinite(p))
     event = u < p
     breaks = connected & (event | (r >= params.r_cut))

@@ -48,7 +48,7 @@ def repulsion_force(r, kappa_b):
 
 
 def _length(dx, dy):
-    """:math:`\sqrt{dx^2 + dy^2}`, guarded so that r = 0 gives 0 with finite gradients."""
+    r""":math:`\sqrt{dx^2 + dy^2}`, guarded so that r = 0 gives 0 with finite gradients."""
     r2 = dx * dx + dy * dy
     return jnp.where(r2 > 0, jnp.sqrt(jnp.where(r2 > 0, r2, 1.0)), 0.0)
 

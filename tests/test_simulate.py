@@ -1,0 +1,172 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import nanogel_jax as ng
+from nanogel_jax import simulate
+from nanogel_jax.state import NEIGHBOUR_OVERFLOW, SLOT_OVERFLOW
+
+OBS = ("n_total", "n_labile", "energy")
+
+
+@pytest.fixture(scope="module")
+def small():
+    """An unprepared 3x5 sample under stress: its over-stretched initial bonds break and
+    labile ones reform during the first few hundred steps, so runs contain events."""
+    model = ng.make_model(3, 5, loading="stress")
+    params = ng.Params(P=0.5, stress=0.02)
+    return model, params, ng.init_state(model, 1)
+
+
+def _leaves_equal(a, b):
+    return all(np.array_equal(np.asarray(x), np.asarray(y))
+               for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
+
+
+def test_same_seed_bit_identical_and_chunking(small):
+    model, params, state = small
+    a, ta = ng.run(model, state, params, 600, record_every=50, observables=OBS)
+    b, tb = ng.run(model, state, params, 600, record_every=50, observables=OBS)
+    c, tc = ng.run(model, state, params, 600, record_every=50, observables=OBS, chunk_steps=150)
+    # resumed: two separate calls
+    d1, td1 = ng.run(model, state, params, 250, record_every=50, observables=OBS)
+    d, td2 = ng.run(model, d1, params, 350, record_every=50, observables=OBS)
+    for other, tr in ((b, tb), (c, tc)):
+        assert _leaves_equal(a, other)
+        for k in OBS:
+            np.testing.assert_array_equal(ta.records[k], tr.records[k])
+    assert _leaves_equal(a, d)
+    np.testing.assert_array_equal(ta.records["energy"],
+                                  np.concatenate([td1.records["energy"], td2.records["energy"]]))
+    # bonds broke during the run
+    assert ta.records["n_total"][-1] < int(np.sum(np.asarray(state.bonds.connected())))
+
+
+def test_different_seeds_draw_differently():
+    model = ng.make_model(3, 5)
+    params = ng.Params(P=0.5)
+    s0 = ng.prepare(model, ng.init_state(model, 0), params, n_equilibrate=50)
+    s1 = ng.prepare(model, ng.init_state(model, 1), params, n_equilibrate=50)
+    assert not np.array_equal(np.asarray(s0.bonds.labile), np.asarray(s1.bonds.labile))
+
+
+def test_stable_fraction_matches_P():
+    model = ng.make_model(3, 5)
+    for P in (0.3, 0.8):
+        params = ng.Params(P=P)
+        states = ng.stack_states([ng.init_state(model, s) for s in range(12)])
+        prepared = ng.prepare(model, states, params, n_equilibrate=50)
+        conn = np.asarray(prepared.bonds.connected())
+        stable = conn & ~np.asarray(prepared.bonds.labile)
+        n = conn.sum()
+        frac = stable.sum() / n
+        assert abs(frac - P) < 4 * np.sqrt(P * (1 - P) / n), (frac, P, n)
+
+
+def test_batched_equals_single(small):
+    model, params, state = small
+    other = ng.init_state(model, 2)
+    batch = ng.stack_states([state, other])
+    out, tr = ng.run(model, batch, params, 200, record_every=100, observables=OBS)
+    for k, s in enumerate((state, other)):
+        single, ts = ng.run(model, s, params, 200, record_every=100, observables=OBS)
+        np.testing.assert_array_equal(tr.records["n_total"][k], ts.records["n_total"])
+        np.testing.assert_allclose(np.asarray(out.positions[k]), np.asarray(single.positions),
+                                   rtol=1e-5, atol=1e-5)
+
+
+def test_no_recompilation_when_parameters_change(small):
+    model, params, state = small
+    ng.run(model, state, params, 100, observables=OBS)
+    before = simulate.trace_count()
+    for change in (dict(P=0.9), dict(kT=3e-4), dict(kappa=1.1), dict(stress=0.03),
+                   dict(speed=1e-3), dict(kappa_inter=0.2, mobility=0.9, dt=0.005)):
+        ng.run(model, state, params.replace(**change), 100, observables=OBS)
+    assert simulate.trace_count() == before
+
+
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        (dict(P=1.5), "parameter P"),
+        (dict(P=-0.1), "parameter P"),
+        (dict(dt=0.0), "parameter dt"),
+        (dict(dt=-1e-3), "parameter dt"),
+        (dict(kappa=-1.0), "parameter kappa "),
+        (dict(kappa_inter=-0.1), "parameter kappa_inter"),
+        (dict(kT=0.0), "parameter kT"),
+        (dict(stress=-1.0), "parameter stress"),
+    ],
+)
+def test_bad_parameters_raise_before_compiling(small, change, match):
+    model, params, state = small
+    before = simulate.trace_count()
+    with pytest.raises(ValueError, match=match):
+        ng.run(model, state, params.replace(**change), 100)
+    assert simulate.trace_count() == before
+
+
+def test_bad_shapes_and_arguments(small):
+    model, params, state = small
+    wrong = state.replace(positions=state.positions[:-1])
+    with pytest.raises(ValueError, match="state.positions must have shape"):
+        ng.run(model, wrong, params, 10)
+    with pytest.raises(ValueError, match="multiple of record_every"):
+        ng.run(model, state, params, 10, record_every=3)
+    with pytest.raises(ValueError, match="n_steps must be >= 1"):
+        ng.run(model, state, params, 0)
+    with pytest.raises(TypeError, match="unknown parameter"):
+        params.replace(temperature=1.0)
+    with pytest.raises(ValueError, match="unknown observable"):
+        ng.run(model, state, params, 10, observables=("stres",))
+    with pytest.raises(TypeError, match="parameter P must be a scalar"):
+        ng.validate(params.replace(P=np.ones((2, 2))))
+
+
+def test_nonfinite_run_stops_and_reports_step():
+    model = ng.make_model(2, 3, kinetics=False)
+    state = ng.init_state(model, 0)
+    state = state.replace(positions=state.positions.at[0, 1, 0].add(0.9))  # squeeze a spring
+    with pytest.raises(ng.NonFiniteError, match=r"node positions became non-finite at step \d+"):
+        ng.run(model, state, ng.Params(dt=3.0), 200)
+
+
+def test_record_and_replay_events(small):
+    model, params, state = small
+    a, ta = ng.run(model, state, params, 400, record_every=100, observables=OBS,
+                   record_events=True)
+    assert ta.events.shape == (400, state.bonds.capacity)
+    b, tb = ng.run(model, state, params, 400, record_every=100, observables=OBS,
+                   replay_events=ta.events)
+    np.testing.assert_array_equal(np.asarray(a.positions), np.asarray(b.positions))
+    np.testing.assert_array_equal(ta.records["n_total"], tb.records["n_total"])
+    # replay ignores the kinetics: with another kT the recorded events still drive the run
+    c, _ = ng.run(model, state, params.replace(kT=1e-4), 400, replay_events=ta.events)
+    np.testing.assert_array_equal(np.asarray(a.bonds.weight), np.asarray(c.bonds.weight))
+
+
+def test_overflow_grows_capacity_and_continues():
+    """A slot table with no spare room overflows when new candidates appear; the driver
+    grows it on the host and the run completes with the same physics."""
+    base = ng.make_model(2, 4, loading="stress")
+    params = ng.Params(stress=0.05, P=0.0)
+    tight = base.replace(slot_capacity=len(base.topology.candidate_pairs(base.r_keep)) + 1,
+                         incident_capacity=5)
+    big, _ = ng.run(base, ng.init_state(base, 0), params, 300)
+    small_state = ng.init_state(tight, 0)
+    grown, _ = ng.run(tight, small_state, params, 300)
+    assert grown.bonds.capacity > small_state.bonds.capacity
+    assert int(grown.error) == 0
+    np.testing.assert_allclose(np.asarray(grown.positions), np.asarray(big.positions),
+                               atol=1e-4)
+
+
+def test_grow_neighbour_list():
+    model = ng.make_model(4, 5)
+    state = ng.init_state(model, 0)
+    grown = simulate.grow(model, state, NEIGHBOUR_OVERFLOW | SLOT_OVERFLOW)
+    assert grown.neighbours.idx.shape[-1] > state.neighbours.idx.shape[-1]
+    assert grown.bonds.capacity > state.bonds.capacity
+    out, _ = ng.run(model, grown, ng.Params(), 100)
+    assert int(out.error) == 0

@@ -16,7 +16,8 @@ One step of length :math:`\Delta t` (``make_step``):
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
 5. check for non-finite positions; once an error bit is set the state freezes and
-   ``error_step`` keeps the step where it happened.
+   ``error_step`` keeps the step where it happened (a state whose stop condition has
+   held, ``stopped``, freezes too).
 """
 
 from __future__ import annotations
@@ -199,6 +200,8 @@ def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
         key=jax.random.PRNGKey(int(seed)),
         error=jnp.array(0, jnp.int32),
         error_step=jnp.array(-1, jnp.int32),
+        stopped=jnp.array(False),
+        stop_step=jnp.array(-1, jnp.int32),
     )
 
 
@@ -253,7 +256,7 @@ def make_step(model: Model, replay: bool = False):
             error=err.astype(jnp.int32),
             error_step=jnp.where(err != 0, state.step, state.error_step),
         )
-        frozen = state.error != 0
+        frozen = (state.error != 0) | state.stopped
         return jax.tree_util.tree_map(lambda old, nw: jnp.where(frozen, old, nw), state, new)
 
     return step

@@ -16,6 +16,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from . import potentials
+from .analysis.fracture import fractured
 from .state import bond_counts
 
 
@@ -70,6 +71,7 @@ OBSERVABLES = {
     "connected": connected,
     "strain": strain,
     "stress": stress,
+    "fractured": fractured,
 }
 
 

@@ -76,41 +76,80 @@ def _params_axes(params: Params):
 
 
 def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, ...],
-              record_events: bool, replay: bool, batched: bool, params_axes):
+              record_events: bool, replay: bool, batched: bool, params_axes, stop: str | None):
     cache = model.__dict__.setdefault("_chunk_cache", {})
-    key = (n_steps, record_every, names, record_events, replay, batched,
+    key = (n_steps, record_every, names, record_events, replay, batched, stop,
            jax.tree_util.tree_structure(params_axes), tuple(jax.tree_util.tree_leaves(
                params_axes, is_leaf=lambda x: x is None)))
     if key in cache:
         return cache[key]
     step = make_step(model, replay=replay)
     obs = observables_lib.get(names)
+    stop_fn = observables_lib.get((stop,))[stop] if stop else None
     n_records = n_steps // record_every
+
+    def observe_one(st, params):
+        return {n: f(model, st, params) for n, f in obs.items()}
+
+    def block(st, params, g, w):
+        """``record_every`` steps of one realisation, then its stop check and records."""
+
+        def one(st, xs):
+            gi, wi = xs
+            st = step(st, params, gi % model.refresh_every == 0, wi)
+            return st, (st.bonds.connected() if record_events else None)
+
+        st, ev = jax.lax.scan(one, st, (g, w))
+        if stop_fn is not None:
+            hit = stop_fn(model, st, params) & ~st.stopped
+            st = st.replace(stopped=st.stopped | hit,
+                            stop_step=jnp.where(hit, st.step, st.stop_step))
+        return st, observe_one(st, params), ev
+
+    observe = observe_one
+    if batched:
+        block = jax.vmap(block, in_axes=(0, params_axes, None, 0 if replay else None))
+        observe = jax.vmap(observe_one, in_axes=(0, params_axes))
 
     def chunk(state, params, start, events):
         _TRACES[id(model)] += 1
 
-        def one(st, xs):
-            g, w = xs
-            st = step(st, params, g % model.refresh_every == 0, w)
-            return st, (st.bonds.connected() if record_events else None)
-
         def record(st, xs):
-            st, ev = jax.lax.scan(one, st, xs)
-            return st, ({n: f(model, st, params) for n, f in obs.items()}, ev)
+            g, w = xs
+            if stop_fn is None:
+                return _pack(block(st, params, g, w))
+
+            def skip(st):  # every member has stopped: no more steps in this chunk
+                ev = None
+                if record_events:
+                    ev = jnp.zeros(st.bonds.weight.shape[:-1] + (record_every,)
+                                   + st.bonds.weight.shape[-1:], bool)
+                return st, observe(st, params), ev
+
+            return _pack(jax.lax.cond(jnp.all(st.stopped), skip,
+                                      lambda st: block(st, params, g, w), st))
 
         g = (start + jnp.arange(n_steps, dtype=jnp.int32)).reshape(n_records, record_every)
-        w = None if events is None else events.reshape(n_records, record_every, -1)
+        w = None
+        if events is not None:  # (..., n_steps, C) -> (n_records, ..., record_every, C)
+            w = events.reshape(events.shape[:-2] + (n_records, record_every, events.shape[-1]))
+            w = jnp.moveaxis(w, -3, 0)
         state, (recs, ev) = jax.lax.scan(record, state, (g, w))
-        if ev is not None:
-            ev = ev.reshape(n_steps, -1)
+        if batched:  # records (n_records, B, ...) -> (B, n_records, ...)
+            recs = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, 1), recs)
+        if ev is not None:  # (n_records, ..., record_every, C) -> (..., n_steps, C)
+            ev = jnp.moveaxis(ev, 0, -3)
+            ev = ev.reshape(ev.shape[:-3] + (n_steps, ev.shape[-1]))
         return state, recs, ev
 
-    if batched:
-        chunk = jax.vmap(chunk, in_axes=(0, params_axes, None, 0 if replay else None))
     fn = jax.jit(chunk)
     cache[key] = fn
     return fn
+
+
+def _pack(out):
+    st, recs, ev = out
+    return st, (recs, ev)
 
 
 def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
@@ -177,6 +216,7 @@ def run(
     replay_events: np.ndarray | None = None,
     chunk_steps: int | None = None,
     progress: bool | Any = False,
+    stop: str | None = None,
     max_grow: int = 6,
 ) -> tuple[NetworkState, Trajectory]:
     """Advance ``state`` by ``n_steps`` steps of ``model`` with ``params``.
@@ -192,6 +232,11 @@ def run(
         replay_events: events of an earlier run to replay instead of the kinetics.
         chunk_steps: steps per compiled call (default: all; a multiple of ``record_every``).
         progress: show a tqdm progress bar over chunks (or pass a tqdm instance).
+        stop: name of a boolean observable (e.g. ``"fractured"``) checked every
+            ``record_every`` steps; a realisation for which it holds freezes
+            (``state.stopped``, ``state.stop_step``), a chunk whose members have all
+            stopped skips its remaining steps, and the run returns early when all have
+            stopped (the records then end there).
         max_grow: how many capacity growths to allow before giving up.
 
     Returns:
@@ -211,7 +256,7 @@ def run(
             f"chunk_steps ({chunk_steps}) must be a multiple of record_every ({record_every})"
         )
     names = tuple(observables)
-    observables_lib.get(names)
+    observables_lib.get(names + ((stop,) if stop else ()))
     batched = np.ndim(state.step) == 1
     replay = replay_events is not None
     if replay:
@@ -235,7 +280,7 @@ def run(
     start0 = int(np.max(np.asarray(state.step)))
     while done < n_steps:
         n = min(chunk_steps, n_steps - done)
-        fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes)
+        fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes, stop)
         ev_in = None
         if replay:
             ev_in = jnp.asarray(replay_events[..., done:done + n, :state.bonds.capacity])
@@ -262,6 +307,8 @@ def run(
         done += n
         if bar is not None:
             bar.update(n)
+        if stop is not None and bool(np.all(np.asarray(state.stopped))):
+            break
     if bar is not None and isinstance(progress, bool):
         bar.close()
     axis = 1 if batched else 0

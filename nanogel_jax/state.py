@@ -104,6 +104,8 @@ class NetworkState:
         key: PRNG key of the realisation; step ``n`` draws from ``fold_in(key, n)``.
         error: int32 bitmask (see ``ERROR_NAMES``); the state freezes once it is set.
         error_step: step at which the first error occurred (-1 if none).
+        stopped: the run's stop condition (e.g. fracture) has held; the state freezes.
+        stop_step: step at which the stop condition was first seen (-1 if never).
     """
 
     positions: Any
@@ -115,6 +117,8 @@ class NetworkState:
     key: Any
     error: Any
     error_step: Any
+    stopped: Any
+    stop_step: Any
 
     def replace(self, **changes: Any) -> NetworkState:
         return dataclasses.replace(self, **changes)

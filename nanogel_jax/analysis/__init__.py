@@ -1,0 +1,1 @@
+"""Pure functions of a state or of results: fracture detection, observables, statistics."""

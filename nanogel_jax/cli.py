@@ -1,0 +1,63 @@
+"""The ``nanogel`` command line (``python -m nanogel_jax`` is the same).
+
+Every subcommand lives with the code it runs and adds itself through a
+``register(subparsers)`` function listed in :data:`COMMAND_MODULES`; this module only
+assembles the parser and turns expected errors into one clear line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from pathlib import Path
+
+COMMAND_MODULES = (
+    "nanogel_jax.cli_core",
+    "nanogel_jax.glsm.cli",
+)
+
+
+class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows every default in --help and keeps description line breaks."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="nanogel",
+        description="Differentiable simulation of self-healing nanogel networks "
+        "(nanogel_jax). Run `nanogel <command> --help` for each command's options.",
+        formatter_class=Formatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="command", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        code = args.func(args)
+    except (ValueError, TypeError, FileExistsError, FloatingPointError) as exc:
+        print(f"nanogel {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"nanogel {args.command}: interrupted; rerun with --resume to continue",
+              file=sys.stderr)
+        return 130
+    if getattr(args, "verbose_time", True):
+        print(f"[{args.command}] wall time {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return int(code or 0)
+
+
+def out_dir(path: str | None, default: str) -> Path:
+    """The run folder: ``--out`` or ``runs/<default>``."""
+    return Path(path) if path else Path("runs") / default
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,181 @@
+"""Core subcommands: ``demo`` (build, prepare, step, count, draw) and ``draw``.
+
+Model options shared by every network command are added by :func:`add_model_options`
+and turned into a ``Model`` and ``Params`` by :func:`model_and_params`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+from . import io
+from .params import Params
+
+_PARAM_HELP = {
+    "kappa": "intra-unit spring stiffness (unit of stiffness)",
+    "kappa_inter": "inter-unit bond stiffness",
+    "r_cut": "cut-off r_c of the inter-unit potential (Delta)",
+    "r0": "Bell activation length (Delta)",
+    "U0_labile": "labile barrier (kT)",
+    "U0_stable": "stable barrier (kT)",
+    "kT": "thermal energy (kappa Delta^2)",
+    "mass": "node mass in nu = sqrt(kappa_inter / m)",
+    "reform_labile": "labile reform prefactor (units of nu)",
+    "reform_stable": "stable reform prefactor (units of nu)",
+    "mobility": "mobility mu",
+    "dt": "time step (tau)",
+    "P": "stable fraction assigned at preparation",
+    "stress": "applied tensile stress sigma/kappa",
+    "speed": "pulling speed V (d/tau, d = 2 Delta)",
+}
+
+
+def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -> None:
+    """Sample, model switches and every ``Params`` field as options (defaults shown).
+
+    Fields named in ``sweep`` accept several values (``--P 0.8 --P 1.0``).
+    """
+    g = p.add_argument_group("sample")
+    g.add_argument("--rows", type=int, default=12, help="rows of gel units")
+    g.add_argument("--cols", type=int, default=15, help="units per row")
+    g.add_argument("--row-gap", type=float, default=1.3, help="gap between facing rows (Delta)")
+    g.add_argument("--valence", type=int, default=5, help="interactions per node")
+    g.add_argument("--valence-excludes-intra", action="store_true",
+                   help="do not count the 3 intra springs of a perimeter node in the valence")
+    g.add_argument("--pick-order", choices=("shortest", "random"), default="shortest",
+                   help="order of initial bonds when the valence cap binds")
+    g = p.add_argument_group("model")
+    g.add_argument("--integrator", choices=("rk4", "heun", "euler"), default="rk4")
+    g.add_argument("--scheme", choices=("exact", "published"), default="exact",
+                   help="per-step kinetics update")
+    g.add_argument("--reform-law", choices=("published", "consistent"), default="published")
+    g.add_argument("--excluded-volume", action="store_true",
+                   help="never-bonded pairs closer than r_c repel")
+    g.add_argument("--no-reform", action="store_true", help="broken bonds never reform")
+    g.add_argument("--refresh-every", type=int, default=50, help="steps between candidate "
+                   "refreshes")
+    g.add_argument("--skin", type=float, default=0.2, help="candidate skin beyond r_c (Delta)")
+    g.add_argument("--x64", action="store_true", help="run in float64")
+    g = p.add_argument_group("parameters")
+    defaults = Params()
+    for f in dataclasses.fields(Params):
+        multi = f.name in sweep
+        g.add_argument(
+            f"--{f.name}", type=float, action="append" if multi else "store",
+            default=None if multi else getattr(defaults, f.name),
+            help=_PARAM_HELP[f.name] + (f" (repeatable; default {getattr(defaults, f.name)})"
+                                        if multi else ""),
+        )
+
+
+def model_and_params(args, loading: str = "free", **overrides):
+    """``(Model, Params)`` from parsed options (swept fields take their first value)."""
+    import jax
+
+    from .model import make_model
+
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    values = {}
+    for f in dataclasses.fields(Params):
+        v = getattr(args, f.name)
+        values[f.name] = (v[0] if v else getattr(Params(), f.name)) if isinstance(v, list) or \
+            v is None else v
+    params = Params(**values)
+    model = make_model(
+        args.rows, args.cols, row_gap=args.row_gap, valence=args.valence,
+        intra_counts=not args.valence_excludes_intra, pick_order=args.pick_order,
+        integrator=args.integrator, scheme=args.scheme, reform_law=args.reform_law,
+        excluded_volume=args.excluded_volume, reform=not args.no_reform,
+        refresh_every=args.refresh_every, skin=args.skin, loading=loading, **overrides,
+    )
+    return model, params
+
+
+def _demo(args) -> int:
+    import numpy as np
+
+    from . import plotting
+    from .lattice import bond_census, initial_bonds
+    from .model import init_state
+    from .params import validate
+    from .scenes.prepare import prepare
+    from .simulate import run
+    from .state import bond_counts
+
+    model, params = model_and_params(args)
+    validate(params)
+    folder = io.open_run_folder(args.out, "demo", vars_for_manifest(args))
+    topo = model.topology
+    print(f"sample {topo.rows}x{topo.cols}: {topo.n_units} units, {topo.n_nodes} nodes, "
+          f"{topo.n_intra} intra springs; inter-unit valence {topo.inter_valence} per "
+          f"perimeter node ({'intra springs count' if topo.intra_counts else 'intra excluded'})")
+    print("initial bonds by length and direction:")
+    for k, v in bond_census(topo, initial_bonds(topo, args.seed)).items():
+        print(f"  {k:24s} {v}")
+    t0 = time.perf_counter()
+    state = prepare(model, init_state(model, args.seed), params)
+    prepared = {k: int(v) for k, v in bond_counts(state.bonds).items()}
+    print(f"after preparation (P = {params.P}): {prepared}  [{time.perf_counter() - t0:.1f} s]")
+    t0 = time.perf_counter()
+    state, traj = run(model, state, params, args.steps, record_every=args.steps // 10,
+                      observables=("time", "n_total", "n_stable", "n_labile"), progress=True)
+    wall = time.perf_counter() - t0
+    final = {k: int(v) for k, v in bond_counts(state.bonds).items()}
+    print(f"after {args.steps} {model.integrator.upper()} steps: {final}  [{wall:.1f} s, "
+          f"{args.steps / wall:.0f} steps/s incl. compile]")
+    ax = plotting.draw_sample(model, state, title=f"{topo.rows}x{topo.cols}, P = {params.P}, "
+                              f"t = {args.steps * params.dt:g} tau")
+    png = folder / "sample.png"
+    plotting.save(ax, png)
+    io.write_json(folder / io.RESULT, {
+        "params": params.to_dict(), "seed": args.seed, "steps": args.steps,
+        "versions": io.versions(), "bonds_after_preparation": prepared, "bonds_final": final,
+        "record": {k: np.asarray(v) for k, v in traj.records.items()},
+    })
+    print(f"wrote {png} and {folder / io.RESULT}")
+    return 0
+
+
+def _draw(args) -> int:
+    from . import plotting
+    from .model import init_state
+    from .scenes.prepare import prepare
+
+    model, params = model_and_params(args)
+    folder = io.open_run_folder(args.out, "draw", vars_for_manifest(args), resume=True)
+    state = init_state(model, args.seed)
+    if not args.unprepared:
+        state = prepare(model, state, params)
+    png = folder / f"sample_seed{args.seed}.png"
+    plotting.save(plotting.draw_sample(model, state, title=f"{model.topology.rows}x"
+                                       f"{model.topology.cols}, P = {params.P}"), png)
+    print(f"wrote {png}")
+    return 0
+
+
+def vars_for_manifest(args) -> dict:
+    """The options that define a run (for the run folder's manifest and --resume)."""
+    return {k: v for k, v in vars(args).items()
+            if k not in ("func", "out", "resume", "command", "progress")}
+
+
+def register(sub) -> None:
+    from .cli import Formatter
+
+    p = sub.add_parser("demo", help="build, prepare and step a sample; print bond counts; "
+                       "draw it", formatter_class=Formatter)
+    add_model_options(p)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=1000, help="RK4 steps after preparation")
+    p.add_argument("--out", default="runs/demo", help="run folder")
+    p.set_defaults(func=_demo)
+
+    p = sub.add_parser("draw", help="draw a prepared sample to PNG", formatter_class=Formatter)
+    add_model_options(p)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--unprepared", action="store_true", help="draw the initial network")
+    p.add_argument("--out", default="runs/draw", help="run folder")
+    p.set_defaults(func=_draw)

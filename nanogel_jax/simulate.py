@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections import Counter
 from typing import Any
 
@@ -47,6 +48,10 @@ _TRACES: Counter = Counter()
 def trace_count() -> int:
     """How many times a chunk function has been traced (compiled) in this process."""
     return sum(_TRACES.values())
+
+
+class CapacityWarning(UserWarning):
+    """A fixed capacity overflowed inside the compiled loop and was grown on the host."""
 
 
 class NonFiniteError(FloatingPointError):
@@ -183,6 +188,11 @@ def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
     return state.replace(bonds=bonds, neighbours=neighbours)
 
 
+def _capacities(state: NetworkState) -> tuple[int, int, int]:
+    return (state.bonds.capacity, state.bonds.incident_capacity,
+            state.neighbours.idx.shape[-1])
+
+
 def _check_int(name: str, value: Any, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
@@ -291,7 +301,15 @@ def run(
             if grows >= max_grow:
                 raise RuntimeError(f"capacity still overflowing after {grows} growths: "
                                    f"{describe_error(int(codes))}")
+            over = np.flatnonzero((error.reshape(-1) & OVERFLOW_BITS) != 0)
+            steps = np.asarray(new.error_step).reshape(-1)[over]
+            old = _capacities(state)
             state = grow(model, state, int(codes & OVERFLOW_BITS))
+            warnings.warn(
+                f"{describe_error(int(codes & OVERFLOW_BITS))} in realisation(s) "
+                f"{over.tolist()} at step(s) {steps.tolist()}: grew (slots, incident, "
+                f"neighbours) from {old} to {_capacities(state)} and reran the chunk",
+                CapacityWarning, stacklevel=2)
             grows += 1
             continue
         if codes:

@@ -155,7 +155,8 @@ def test_overflow_grows_capacity_and_continues():
                          incident_capacity=5)
     big, _ = ng.run(base, ng.init_state(base, 0), params, 300)
     small_state = ng.init_state(tight, 0)
-    grown, _ = ng.run(tight, small_state, params, 300)
+    with pytest.warns(simulate.CapacityWarning, match=r"realisation\(s\) \[0\] at step"):
+        grown, _ = ng.run(tight, small_state, params, 300)
     assert grown.bonds.capacity > small_state.bonds.capacity
     assert int(grown.error) == 0
     np.testing.assert_allclose(np.asarray(grown.positions), np.asarray(big.positions),

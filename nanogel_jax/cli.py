@@ -16,6 +16,7 @@ from pathlib import Path
 COMMAND_MODULES = (
     "nanogel_jax.cli_core",
     "nanogel_jax.glsm.cli",
+    "nanogel_jax.scenes.cli",
 )
 
 

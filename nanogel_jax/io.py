@@ -131,3 +131,41 @@ def open_run_folder(
     path.mkdir(parents=True, exist_ok=True)
     write_json(manifest, {**record, "versions": versions()})
     return path
+
+
+# --- sweeps: one file per finished part, so that --resume loses nothing --------------
+
+PARTS = "parts"
+
+
+def part_path(folder: str | Path, name: str) -> Path:
+    """Where the finished part ``name`` of a sweep (e.g. ``P0.8``) is kept."""
+    return Path(folder) / PARTS / f"{name}.npz"
+
+
+def save_part(folder: str | Path, name: str, arrays: dict[str, Any]) -> Path:
+    """Atomically write one finished part (a batch of realisations) of a sweep."""
+    return write_npz(part_path(folder, name), **arrays)
+
+
+def load_part(folder: str | Path, name: str) -> dict[str, np.ndarray] | None:
+    """The arrays of part ``name`` if it was finished before (``--resume``), else None."""
+    path = part_path(folder, name)
+    if not path.exists():
+        return None
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def sweep_part(folder: str | Path, name: str, compute) -> tuple[dict[str, np.ndarray], bool]:
+    """Load part ``name`` or compute it with ``compute() -> dict`` and save it at once.
+
+    Returns ``(arrays, resumed)``. The computed arrays go through the same ``.npz``
+    round trip as resumed ones, so an interrupted-and-resumed sweep and an
+    uninterrupted one produce bit-identical numbers.
+    """
+    arrays = load_part(folder, name)
+    if arrays is not None:
+        return arrays, True
+    save_part(folder, name, compute())
+    return load_part(folder, name), False

@@ -81,3 +81,81 @@ def get(names):
     if unknown:
         raise ValueError(f"unknown observable(s) {unknown}; choose from {sorted(OBSERVABLES)}")
     return {n: OBSERVABLES[n] for n in names}
+
+
+# --- scene observables (appended; the ones above are unchanged) -----------------------
+
+
+def drag_stress(model, state, params):
+    r"""Viscous drag carried by the free nodes, in the stress normalisation above.
+
+    .. math:: \sigma_{drag} = -\sum_{i\ \text{free}} F^{net}_{i,x} / H_0
+              = -\sum_{i\ \text{free}} \dot x_{i} / (\mu H_0)
+
+    (overdamped free nodes move with :math:`\dot x = \mu F`, so this is their total
+    friction force). By force balance it is the stress at the moving (left) clamp
+    minus the stress at the fixed (right) clamp: the part of the pulling force the
+    drag, not the network, takes. Scalar.
+    """
+    t = model.topology
+    f = potentials.network_forces(state.positions, state.bonds, params, model.excluded_volume)
+    free = ~(t.left_edge | t.right_edge)
+    return -jnp.sum(f[..., 0][free]) / t.height0
+
+
+def stable_fraction(model, state, params):
+    r""":math:`P = N_{stable} / N_{total}` of the connected bonds (NaN-free: 0 if none)."""
+    c = bond_counts(state.bonds)
+    return c["stable"] / jnp.maximum(c["total"], 1)
+
+
+def labile_capacity(topology, n_stable):
+    r"""Most labile bonds the perimeter nodes permit, :math:`N_{labile}^{max}`.
+
+    .. math:: N_{labile}^{max} = \lfloor N_p\, v_{inter} / 2 \rfloor - N_{stable}
+
+    every perimeter node holds at most ``inter_valence`` inter-unit bonds, each bond
+    uses two of them, and each stable bond takes one of those places.
+    """
+    return topology.n_perimeter * topology.inter_valence // 2 - n_stable
+
+
+def labile_saturation(model, state, params):
+    r"""Labile saturation :math:`s = N_{labile} / N_{labile}^{max}` (see ``labile_capacity``)."""
+    c = bond_counts(state.bonds)
+    return c["labile"] / labile_capacity(model.topology, c["stable"])
+
+
+OBSERVABLES.update({
+    "drag_stress": drag_stress,
+    "stable_fraction": stable_fraction,
+    "labile_saturation": labile_saturation,
+})
+
+
+# --- gradient observables (appended) ----------------------------------------------------
+
+
+def bonded_pair_length(model, state, params):
+    r"""Distance of every once-bonded pair, 0 for the other slots, ``(C,)``.
+
+    With excluded volume off, only once-bonded pairs carry force (connected: the LSM
+    spring, broken: the repulsion), and that force jumps at :math:`r_c`. A run in which
+    no pair bonded at two consecutive records is on different sides of ``r_cut`` at
+    them (recorded every step) has no force discontinuity, so pathwise gradients
+    through it are exact.
+    """
+    _, r = potentials.slot_vectors(state.positions, state.bonds)
+    return jnp.where(state.bonds.occupied & state.bonds.bonded, r, 0.0)
+
+
+def expected_bonds(model, state, params):
+    r"""Sum of the connected weights :math:`\sum_s w_s` (the bond count for 0/1 weights;
+    the expected count for the relaxed, mean-field bonds)."""
+    return jnp.sum(jnp.where(state.bonds.occupied, state.bonds.weight, 0.0))
+
+
+OBSERVABLES.update({
+    "bonded_pair_length": bonded_pair_length,
+    "expected_bonds": expected_bonds,
+})

@@ -1,0 +1,402 @@
+"""``nanogel`` subcommands of the network scenes: ``stretch``, ``creep``, ``weibull``,
+``rate-sweep``.
+
+Each writes a run folder (``--out``, default ``runs/<command>``): ``run.json`` (the
+command and its options), ``parts/*.npz`` (every finished batch of realisations, written
+as it completes, so ``--resume`` loses nothing), ``result.json`` (parameters, versions,
+seeds, the numbers), ``result.npz`` (the arrays) and PNG plots. All options are checked
+before anything is compiled or written.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from .. import io
+from ..cli_core import add_model_options, model_and_params, vars_for_manifest
+
+# Pulling speed V (d/tau) of `nanogel stretch`, chosen from the measured cost (docs/scenes.md).
+DEFAULT_SPEED = 2e-3
+DEFAULT_STRESSES = (0.010, 0.013, 0.016, 0.019, 0.022, 0.025, 0.028, 0.031, 0.034, 0.037)
+DEFAULT_RATES = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
+
+
+def _check_seeds(args) -> list[int]:
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1 (realisations per point), got {args.seeds}")
+    if args.seed0 < 0:
+        raise ValueError(f"--seed0 must be >= 0, got {args.seed0}")
+    return list(range(args.seeds))
+
+
+def _values(v, default):
+    return list(v) if v else list(default)
+
+
+def _check_params(params, **sweeps):
+    """Validate ``params`` with every swept value (ValueError names the field and range)."""
+    from ..params import validate
+
+    for name, values in sweeps.items():
+        if len(set(values)) != len(values):
+            raise ValueError(f"--{name} values must be distinct, got {values}")
+        for v in values:
+            validate(params.replace(**{name: v}))
+
+
+def _notch(args):
+    return {"auto": None, "on": True, "off": False}[args.notch]
+
+
+def _prepared_batch(model, params, seeds, args):
+    """Independent realisations ``seeds`` prepared with ``params`` (P may be per member)."""
+    from ..model import init_state, stack_states
+    from ..scenes.prepare import prepare
+
+    state = stack_states([init_state(model, s) for s in seeds])
+    return prepare(model.replace(loading="free"), state, params,
+                   n_equilibrate=args.n_equilibrate, notch=_notch(args))
+
+
+def _progress_bar(args, total, desc):
+    if not args.progress:
+        return False
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="step", desc=desc)
+
+
+# --- stretch ---------------------------------------------------------------------------
+
+
+def _stretch_config(args):
+    from .stretch import Stretch
+
+    return Stretch(max_strain=args.max_strain, record_strain=args.record_strain,
+                   confirm_strain=args.confirm_strain)
+
+
+def _stretch(args) -> int:
+    from . import plots
+    from .stretch import run_stretch, summarise
+
+    model, params = model_and_params(args, loading="velocity")
+    Ps = _values(args.P, [params.P])
+    offsets = _check_seeds(args)
+    _check_params(params, P=Ps)
+    if not params.speed > 0:
+        raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
+    config = _stretch_config(args)
+    folder = io.open_run_folder(args.out or "runs/stretch", "stretch", vars_for_manifest(args),
+                                resume=args.resume)
+    total = len(Ps) * config.max_steps(model, float(params.speed), float(params.dt))
+    bar = _progress_bar(args, total, "stretch")
+    summaries, seeds_of = {}, {}
+    for k, P in enumerate(Ps):
+        seeds = [args.seed0 + k * args.seeds + o for o in offsets]
+        seeds_of[P] = seeds
+        p = params.replace(P=P)
+
+        def compute(p=p, seeds=seeds, P=P):
+            state = _prepared_batch(model, p, seeds, args)
+            before = _member(state, 0)
+            _, rec, snaps = run_stretch(model, state, p, config, progress=bar)
+            _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
+                               seeds[0])
+            return rec
+
+        arrays, resumed = io.sweep_part(folder, f"P{P:g}", compute)
+        if resumed and bar:
+            bar.update(config.max_steps(model, float(params.speed), float(params.dt)))
+        summaries[P] = summarise(arrays)
+    if bar:
+        bar.close()
+    result = {
+        "command": "stretch", "versions": io.versions(), "params": params.to_dict(),
+        "P": Ps, "seeds": {f"{P:g}": seeds_of[P] for P in Ps},
+        "stress_normalisation": "x-force of the network on the fixed right-edge nodes "
+                                "(tension positive) / undeformed height H0, units kappa",
+        "N_labile_max": "floor(N_perimeter * inter_valence / 2) - N_stable",
+        "fracture_strain_definition": "first strain from which the left edge stays "
+                                      "disconnected from the right edge (the load-bearing "
+                                      "stress is zero for good), confirmed over "
+                                      f"{config.confirm_strain} strain; null: not fractured "
+                                      "by max_strain",
+        "speed": float(params.speed), "record_every_steps": config.record_every(
+            model, float(params.speed), float(params.dt)),
+        "per_P": {f"{P:g}": _jsonable_summary(s) for P, s in summaries.items()},
+    }
+    io.write_json(folder / io.RESULT, result)
+    io.write_npz(folder / "result.npz", **{f"P{P:g}_{k}": v for P, s in summaries.items()
+                                           for k, v in s.items()})
+    fig = plots.stretch_figure(summaries, title=f"{model.topology.rows}x{model.topology.cols}, "
+                               f"V = {float(params.speed):g} d/tau, {args.seeds} seeds per P")
+    plots.save(fig, folder / "stretch.png")
+    for P, s in summaries.items():
+        print(f"P = {P:g}: fracture strain {s['fracture_strain_mean']:.4f} +- "
+              f"{s['fracture_strain_sem']:.4f} (sem; {s['n_fractured']}/{args.seeds} "
+              f"fractured); peak stress {np.mean(s['peak_stress']):.4g}, drag at peak "
+              f"{np.mean(s['drag_at_peak']):.3g}")
+    print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
+    return 0
+
+
+def _member(state, b):
+    import jax
+
+    return jax.tree_util.tree_map(lambda x: np.asarray(x[b]), state)
+
+
+def _stretch_snapshots(model, rec, snaps, before, path, seed):
+    """Member 0 before the pull, at the chunk end nearest the stress peak, and at the end."""
+    from . import plots
+
+    i_peak = int(np.argmax(rec["stress"][0]))
+    during = min(snaps, key=lambda s: abs(s[0] - 1 - i_peak))
+    after = snaps[-1]
+    strain = rec["strain"][0]
+    fig = plots.snapshots_figure(model, [before, during[1], after[1]], [
+        f"seed {seed}: before the pull",
+        f"near the stress peak, strain {strain[during[0] - 1]:.3f}",
+        f"end, strain {strain[after[0] - 1]:.3f}"])
+    plots.save(fig, path)
+
+
+def _jsonable_summary(s: dict) -> dict:
+    return {k: (np.asarray(v).tolist() if np.ndim(v) else v) for k, v in s.items()}
+
+
+# --- creep and weibull -----------------------------------------------------------------
+
+
+def _creep(args) -> int:
+    return _constant_stress(args, fit=False)
+
+
+def _weibull(args) -> int:
+    return _constant_stress(args, fit=True)
+
+
+def _constant_stress(args, fit: bool) -> int:
+    from ..analysis import weibull
+    from . import plots
+    from .creep import Creep, run_creep
+
+    model, params = model_and_params(args, loading="stress")
+    Ps = _values(args.P, [params.P])
+    sigmas = _values(args.stress, DEFAULT_STRESSES)
+    offsets = _check_seeds(args)
+    _check_params(params, P=Ps, stress=sigmas)
+    if any(s <= 0 for s in sigmas):
+        raise ValueError(f"--stress values must be > 0, got {sigmas}")
+    config = Creep(horizon=args.horizon, check_every=args.check_every)
+    folder = io.open_run_folder(args.out or f"runs/{args.command}", args.command,
+                                vars_for_manifest(args), resume=args.resume)
+    bar = _progress_bar(args, len(Ps) * len(sigmas) * config.horizon, args.command)
+    per_P, seeds_of = {}, {}
+    for k, P in enumerate(Ps):
+        broke, times = [], []
+        for i, sigma in enumerate(sigmas):
+            seeds = [args.seed0 + (k * len(sigmas) + i) * args.seeds + o for o in offsets]
+            seeds_of[f"{P:g}/{sigma:g}"] = seeds
+            p = params.replace(P=P, stress=sigma)
+
+            def compute(p=p, seeds=seeds):
+                state = _prepared_batch(model, p, seeds, args)
+                return run_creep(model, state, p, config, progress=bar)
+
+            arrays, resumed = io.sweep_part(folder, f"P{P:g}_sigma{sigma:g}", compute)
+            if resumed and bar:
+                bar.update(config.horizon)
+            broke.append(arrays["broken"])
+            times.append(arrays["fracture_time"])
+        broke, times = np.asarray(broke), np.asarray(times)
+        entry = {"sigma": sigmas, "n": args.seeds, "n_broken": broke.sum(axis=1),
+                 "p_break": broke.mean(axis=1), "fracture_time": times}
+        if fit:
+            entry["least_squares"] = weibull.fit_least_squares(sigmas, entry["p_break"])
+            entry["maximum_likelihood"] = weibull.fit_maximum_likelihood(
+                sigmas, entry["n_broken"], args.seeds)
+        per_P[P] = entry
+    if bar:
+        bar.close()
+    result = {
+        "command": args.command, "versions": io.versions(), "params": params.to_dict(),
+        "P": Ps, "sigma": sigmas, "seeds": seeds_of, "horizon_steps": config.horizon,
+        "check_every_steps": config.check_every,
+        "stress_normalisation": "applied total force per edge / undeformed height H0, "
+                                "units kappa",
+        "fracture_time_units": "tau (first check at which no bonded path joins the edges; "
+                               "null: not broken within the horizon)",
+        "per_P": {f"{P:g}": e for P, e in per_P.items()},
+    }
+    if fit:
+        ml = [per_P[P]["maximum_likelihood"] for P in Ps]
+        result["sigma_b_of_P"] = {
+            "P": Ps, "sigma_b": [m["sigma_b"] for m in ml],
+            "sigma_b_ci95": [m["sigma_b_ci95"] for m in ml],
+            "m": [m["m"] for m in ml], "m_ci95": [m["m_ci95"] for m in ml]}
+    io.write_json(folder / io.RESULT, result)
+    io.write_npz(folder / "result.npz", sigma=np.asarray(sigmas), P=np.asarray(Ps),
+                 **{f"P{P:g}_{k}": np.asarray(e[k]) for P, e in per_P.items()
+                    for k in ("n_broken", "p_break", "fracture_time")})
+    for P, e in per_P.items():
+        print(f"P = {P:g}: p_break {np.round(e['p_break'], 3).tolist()} at sigma {sigmas}")
+        if fit:
+            for name in ("least_squares", "maximum_likelihood"):
+                f = e[name]
+                print(f"  {name}: sigma_b = {f['sigma_b']:.4g} {f['sigma_b_ci95']}, "
+                      f"m = {f['m']:.3g} {f['m_ci95']}" + (f"  ({f['note']})" if f.get("note")
+                                                            else ""))
+    if fit:
+        plots.save(plots.weibull_figure(per_P, title=f"{model.topology.rows}x"
+                                        f"{model.topology.cols}, horizon {config.horizon} "
+                                        "steps"), folder / "weibull.png")
+        if len(Ps) > 1:
+            sb = result["sigma_b_of_P"]
+            ci = np.asarray([c if c is not None else [np.nan, np.nan]
+                             for c in sb["sigma_b_ci95"]], float)
+            plots.save(plots.sigma_b_figure(Ps, sb["sigma_b"], ci[:, 0], ci[:, 1]),
+                       folder / "sigma_b_of_P.png")
+    print(f"wrote {folder / io.RESULT}")
+    return 0
+
+
+# --- rate sweep ------------------------------------------------------------------------
+
+
+def _rate_sweep(args) -> int:
+    import jax.numpy as jnp
+
+    from . import plots
+    from .rate_sweep import run_rate
+
+    model, params = model_and_params(args, loading="velocity")
+    Ps = _values(args.P, [0.8, 1.0])
+    rates = _values(args.speed, DEFAULT_RATES)
+    offsets = _check_seeds(args)
+    _check_params(params, P=Ps, speed=rates)
+    if any(v <= 0 for v in rates):
+        raise ValueError(f"--speed values must be > 0, got {rates}")
+    config = _stretch_config(args)
+    folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
+                                vars_for_manifest(args), resume=args.resume)
+    total = sum(config.max_steps(model, v, float(params.dt)) for v in rates)
+    bar = _progress_bar(args, total, "rate-sweep")
+    eps = {P: [] for P in Ps}
+    seeds = {}
+    for i, V in enumerate(rates):
+        # one batch per speed (one horizon): every P and seed together
+        member_P = [P for P in Ps for _ in offsets]
+        member_seed = [args.seed0 + (i * len(Ps) + k) * args.seeds + o
+                       for k in range(len(Ps)) for o in offsets]
+        seeds[f"{V:g}"] = member_seed
+        p = params.replace(speed=V, P=jnp.asarray(member_P, jnp.result_type(float)))
+
+        def compute(p=p, member_seed=member_seed):
+            state = _prepared_batch(model, p, member_seed, args)
+            return run_rate(model, state, p, config, progress=bar)
+
+        arrays, resumed = io.sweep_part(folder, f"V{V:g}", compute)
+        if resumed and bar:
+            bar.update(config.max_steps(model, V, float(params.dt)))
+        e = arrays["fracture_strain"].reshape(len(Ps), len(offsets))
+        for k, P in enumerate(Ps):
+            eps[P].append(e[k])
+    if bar:
+        bar.close()
+    curves = {}
+    for P in Ps:
+        e = np.asarray(eps[P], float)  # (n_rates, seeds)
+        ok = np.isfinite(e)
+        n = ok.sum(axis=1)
+        mean = np.array([np.mean(r[f]) if f.any() else np.nan for r, f in zip(e, ok)])
+        std = np.array([np.std(r[f], ddof=1) if f.sum() > 1 else np.nan for r, f in zip(e, ok)])
+        curves[P] = {"rate": rates, "fracture_strain": e, "n_fractured": n,
+                     "fracture_strain_mean": mean, "fracture_strain_std": std}
+    io.write_json(folder / io.RESULT, {
+        "command": "rate-sweep", "versions": io.versions(), "params": params.to_dict(),
+        "P": Ps, "rate": rates, "rate_units": "d/tau (d = 2 Delta)", "seeds": seeds,
+        "fracture_strain_definition": "first strain from which the edges stay disconnected "
+                                      "(confirmed over confirm_strain; null: not fractured "
+                                      "by max_strain)",
+        "per_P": {f"{P:g}": c for P, c in curves.items()},
+    })
+    io.write_npz(folder / "result.npz", rate=np.asarray(rates),
+                 **{f"P{P:g}_fracture_strain": c["fracture_strain"] for P, c in curves.items()})
+    plots.save(plots.rate_figure(curves), folder / "fracture_strain_of_rate.png")
+    for P, c in curves.items():
+        print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates}")
+    print(f"wrote {folder / io.RESULT}")
+    return 0
+
+
+# --- parser ----------------------------------------------------------------------------
+
+
+def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int) -> None:
+    add_model_options(p, sweep=sweep)
+    g = p.add_argument_group("realisations and run folder")
+    g.add_argument("--seeds", type=int, default=seeds,
+                   help="independent realisations per point (own preparation and notch)")
+    g.add_argument("--seed0", type=int, default=0, help="first seed")
+    g.add_argument("--n-equilibrate", type=int, default=None,
+                   help="preparation steps (default: 100 for <= 50 units, else 1000)")
+    g.add_argument("--notch", choices=("auto", "on", "off"), default="auto",
+                   help="notch the bottom row (auto: samples of more than 50 units)")
+    g.add_argument("--out", default=None, help="run folder (default runs/<command>)")
+    g.add_argument("--resume", action="store_true",
+                   help="continue the run in --out (same command and options)")
+    g.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bar")
+
+
+def _stretch_options(p: argparse.ArgumentParser) -> None:
+    from .stretch import Stretch
+
+    d = Stretch()
+    g = p.add_argument_group("stretch")
+    g.add_argument("--max-strain", type=float, default=d.max_strain,
+                   help="end of the pull if not all have fractured")
+    g.add_argument("--record-strain", type=float, default=d.record_strain,
+                   help="strain between records")
+    g.add_argument("--confirm-strain", type=float, default=d.confirm_strain,
+                   help="strain over which a sample must stay disconnected for its fracture "
+                   "to count")
+
+
+def register(sub) -> None:
+    from ..cli import Formatter
+    from .creep import Creep
+
+    p = sub.add_parser("stretch", formatter_class=Formatter,
+                       help="constant-velocity stretch: stress-strain, fracture strain, "
+                       "P(eps), s(eps)")
+    _common(p, sweep=("P",), seeds=8)
+    _stretch_options(p)
+    p.set_defaults(func=_stretch, speed=DEFAULT_SPEED)
+
+    d = Creep()
+    for name, func, what in (("creep", _creep, "p_b(sigma) and fracture times"),
+                             ("weibull", _weibull, "p_b(sigma), Weibull fits, sigma_b(P)")):
+        p = sub.add_parser(name, formatter_class=Formatter,
+                           help=f"constant stress over a horizon: {what}")
+        _common(p, sweep=("P", "stress"), seeds=8)
+        g = p.add_argument_group("constant stress")
+        g.add_argument("--horizon", type=int, default=d.horizon,
+                       help="steps under load per realisation")
+        g.add_argument("--check-every", type=int, default=d.check_every,
+                       help="steps between fracture checks")
+        p.set_defaults(func=func)
+        p.description = (f"stress values default to {list(DEFAULT_STRESSES)} (sigma = "
+                         "applied edge force / H0, units kappa)")
+
+    p = sub.add_parser("rate-sweep", formatter_class=Formatter,
+                       help="fracture strain versus pulling speed for several P")
+    _common(p, sweep=("P", "speed"), seeds=4)
+    _stretch_options(p)
+    p.set_defaults(func=_rate_sweep)
+    p.description = (f"speeds default to {list(DEFAULT_RATES)} d/tau, P to [0.8, 1.0]; one "
+                     "batch (one horizon) per speed")

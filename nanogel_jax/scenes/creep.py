@@ -1,0 +1,71 @@
+r"""Constant stress (MODEL.md s.4, scene 1): does a sample fracture within the horizon?
+
+Model ``loading="stress"``: a total force :math:`\pm\sigma H_0` pulls each vertical edge,
+shared equally by the outward-facing perimeter nodes of the edge units, so the applied
+stress :math:`\sigma` (``params.stress``) is the edge force per undeformed height
+:math:`H_0`, in units of :math:`\kappa`. Every ``check_every`` steps the scene asks
+whether a bonded path still joins the left edge to the right edge
+(:func:`nanogel_jax.analysis.fracture.fractured`); a realisation that has fractured
+freezes (it costs no further work once all have) and its fracture time is the step of
+that check. Bell rates never vanish, so the break probability
+
+.. math:: p_b(\sigma) = n_{broken} / n_{total}
+
+grows with the horizon, which is therefore a parameter (the publication's fractures
+happened within about :math:`10^4` steps). Each realisation has its own preparation
+and notch site (its own seed).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .. import simulate
+from ..model import Model
+from ..params import Params
+
+
+@dataclasses.dataclass(frozen=True)
+class Creep:
+    """Static configuration of the constant-stress scene.
+
+    Attributes:
+        horizon: steps under load.
+        check_every: steps between fracture checks (the resolution of fracture times).
+        chunk_checks: checks per compiled call (progress granularity).
+    """
+
+    horizon: int = 10_000
+    check_every: int = 250
+    chunk_checks: int = 8
+
+    def __post_init__(self):
+        for name in ("horizon", "check_every", "chunk_checks"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if self.horizon % self.check_every:
+            raise ValueError(f"horizon ({self.horizon}) must be a multiple of check_every "
+                             f"({self.check_every})")
+
+
+def run_creep(model: Model, state, params: Params, config: Creep = Creep(),
+              progress=False) -> dict[str, np.ndarray]:
+    """Hold a prepared batch at ``params.stress`` for ``config.horizon`` steps.
+
+    Returns ``{"broken": bool (B,), "fracture_time": (B,) in tau (NaN if not broken),
+    "fracture_step": int (B,) (-1 if not broken)}``.
+    """
+    if model.loading != "stress":
+        raise ValueError(f"the creep scene needs model.loading='stress', got {model.loading!r}")
+    chunk = config.check_every * config.chunk_checks
+    state, _ = simulate.run(model, state, params, config.horizon,
+                            record_every=config.check_every, chunk_steps=min(chunk,
+                                                                             config.horizon),
+                            stop="fractured", progress=progress)
+    step = np.asarray(state.stop_step)
+    broken = np.asarray(state.stopped)
+    return {"broken": broken, "fracture_step": np.where(broken, step, -1),
+            "fracture_time": np.where(broken, step * float(params.dt), np.nan)}

@@ -1,0 +1,28 @@
+r"""Rate sweep (MODEL.md s.4, scene 4): fracture strain :math:`\varepsilon_b` versus V.
+
+Realisations are grouped by horizon: all members pulled at one speed V (every P and
+seed) form one batch, because the steps to a given strain,
+:math:`\varepsilon L_0 / (2 V \Delta t)`, scale as 1/V; a batch at a fast speed then never
+waits on a slow one. Each batch runs the stretch scene
+(:func:`nanogel_jax.scenes.stretch.run_stretch`) with ``P`` per member, and stops when
+all its members have fractured.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import Model
+from ..params import Params
+from .stretch import Stretch, run_stretch
+
+
+def run_rate(model: Model, state, params: Params, config: Stretch = Stretch(),
+             progress=False) -> dict[str, np.ndarray]:
+    """One speed: ``{"fracture_strain": (B,), "peak_stress": (B,)}`` of a prepared batch
+    (``params.P`` may hold one value per member, ``params.speed`` is a scalar)."""
+    _, rec, _ = run_stretch(model, state, params, config, progress=progress,
+                            snapshot_member=None)
+    return {"fracture_strain": rec["fracture_strain"],
+            "peak_stress": np.asarray(rec["stress"]).max(axis=1)}
+

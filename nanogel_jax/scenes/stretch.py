@@ -1,0 +1,193 @@
+r"""Constant-velocity stretch (MODEL.md s.4, scene 3): stress-strain and fracture strain.
+
+The right edge is fixed and the left edge moves at :math:`-2V` in :math:`\Delta/\tau`
+(``V`` in :math:`d/\tau`, :math:`d = 2\Delta`), placed from the step counter. Along the
+pull every ``record_every`` steps the scene records
+
+* strain :math:`\varepsilon = (L - L_0)/L_0` (mean x of the right-edge nodes minus that
+  of the left-edge nodes);
+* engineering stress :math:`\sigma = -\sum_{i\in\text{right edge}} F^{net}_{i,x} / H_0`
+  in units of :math:`\kappa`: the x-force the network exerts on the fixed right-edge
+  nodes (the clamp's reaction, tension positive) divided by the undeformed height
+  :math:`H_0` (top-most minus bottom-most node y);
+* the viscous drag :math:`\sigma_{drag} = -\sum_{\text{free}} F^{net}_{i,x}/H_0` (same
+  normalisation), the stress at the moving clamp minus that at the fixed clamp;
+* :math:`N_{total}, N_{stable}, N_{labile}`, :math:`P(\varepsilon) = N_{stable}/N_{total}`,
+  the labile saturation :math:`s = N_{labile}/N_{labile}^{max}` with
+  :math:`N_{labile}^{max} = \lfloor N_p v_{inter}/2\rfloor - N_{stable}`, and whether the
+  left edge is still joined to the right edge.
+
+Fracture strain :math:`\varepsilon_b`: where the stress drops to zero for good. Stress
+reaches the fixed right edge only through bonded paths from the moving left edge, so
+the load-bearing stress vanishes for good exactly when the sample is disconnected
+for good; what the right-edge record shows after that moment is the elastic recoil of
+the detached piece relaxing to zero (no load path remains, only its stored strain).
+:math:`\varepsilon_b` is therefore the strain of the first record from which on the left
+edge stays disconnected from the right edge until the end of the pull, confirmed by
+``confirm_strain`` of further pull (cavities bridged by reforming labile bonds can
+reconnect the sample, so a first disconnection is not final). A batch stops once every
+member is confirmed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import numpy as np
+
+from .. import simulate
+from ..model import Model
+from ..params import Params
+
+RECORDED = ("strain", "stress", "drag_stress", "n_total", "n_stable", "n_labile",
+            "stable_fraction", "labile_saturation", "fractured")
+
+
+@dataclasses.dataclass(frozen=True)
+class Stretch:
+    """Static configuration of a constant-velocity stretch (plain Python numbers).
+
+    Attributes:
+        max_strain: the pull ends here if not every member has fractured before.
+        record_strain: nominal strain between records (sets ``record_every``).
+        chunk_records: records per compiled call (progress and early-stop granularity).
+        confirm_strain: strain over which a member must stay disconnected before its
+            fracture counts (and before the batch may stop).
+    """
+
+    max_strain: float = 0.6
+    record_strain: float = 0.002
+    chunk_records: int = 5
+    confirm_strain: float = 0.01
+
+    def __post_init__(self):
+        for name in ("max_strain", "record_strain", "confirm_strain"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not (isinstance(self.chunk_records, int) and self.chunk_records >= 1):
+            raise ValueError(f"chunk_records must be an integer >= 1, got {self.chunk_records}")
+
+    def steps_per_strain(self, model: Model, speed: float, dt: float) -> float:
+        r"""Steps per unit strain: :math:`L_0 / (2 V \Delta t)`."""
+        return model.topology.length0 / (2.0 * speed * dt)
+
+    def record_every(self, model: Model, speed: float, dt: float) -> int:
+        return max(1, round(self.record_strain * self.steps_per_strain(model, speed, dt)))
+
+    def max_steps(self, model: Model, speed: float, dt: float) -> int:
+        rec = self.record_every(model, speed, dt)
+        n = math.ceil(self.max_strain * self.steps_per_strain(model, speed, dt) / rec)
+        return n * rec
+
+
+def fracture_strain(strain, fractured, confirm_strain: float):
+    r"""Fracture strain of each realisation from its records, ``(B,)`` (NaN: not fractured).
+
+    Args:
+        strain, fractured: records ``(B, n)``.
+        confirm_strain: the member must be disconnected from record ``f`` to the last
+            record, and the strain must have grown by at least this much since ``f``.
+
+    :math:`\varepsilon_b` is the strain at record ``f``, the first of that final run.
+    """
+    strain, fractured = np.atleast_2d(strain), np.atleast_2d(fractured).astype(bool)
+    out = np.full(strain.shape[0], np.nan)
+    for b in range(strain.shape[0]):
+        if not fractured[b, -1]:
+            continue
+        intact = np.nonzero(~fractured[b])[0]
+        f = intact[-1] + 1 if intact.size else 0
+        if strain[b, -1] - strain[b, f] >= confirm_strain:
+            out[b] = strain[b, f]
+    return out
+
+
+def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch(),
+                progress=False, snapshot_member: int | None = 0):
+    """Pull a batch of prepared realisations at ``params.speed`` until all have fractured.
+
+    Args:
+        model: a model with ``loading="velocity"``.
+        state: prepared batch (``prepare``), stacked along a leading axis.
+        params: scalar parameters (``speed`` > 0).
+        config: the :class:`Stretch` configuration.
+        progress: ``True`` for a tqdm bar over chunks, or a tqdm instance to update.
+
+        snapshot_member: keep this member's state at every chunk end (for snapshots).
+
+    Returns:
+        ``(state, records, snapshots)``: records maps each name of :data:`RECORDED` to
+        ``(B, n)`` and ``"fracture_strain"`` to ``(B,)``; snapshots is a list of
+        ``(number of records so far, state of the member)``.
+    """
+    if model.loading != "velocity":
+        raise ValueError(f"the stretch scene needs model.loading='velocity', got "
+                         f"{model.loading!r}")
+    speed, dt = float(params.speed), float(params.dt)
+    if not speed > 0:
+        raise ValueError(f"parameter speed must be > 0 for a stretch, got {speed}")
+    if np.ndim(state.step) != 1:
+        raise ValueError("run_stretch takes a batch of realisations (ng.stack_states)")
+    rec = config.record_every(model, speed, dt)
+    total = config.max_steps(model, speed, dt)
+    chunk = rec * config.chunk_records
+    bar = progress
+    if progress is True:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, unit="step", desc=f"stretch V={speed:g}")
+    parts: list[dict] = []
+    snapshots = []
+    done = 0
+    while done < total:
+        n = min(chunk, total - done)
+        state, traj = simulate.run(model, state, params, n, record_every=rec,
+                                   observables=RECORDED, progress=bar or False)
+        parts.append(traj.records)
+        done += n
+        if snapshot_member is not None:
+            member = jax.tree_util.tree_map(lambda x: np.asarray(x[snapshot_member]), state)
+            snapshots.append((done // rec, member))
+        records = {k: np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
+        eps_b = fracture_strain(records["strain"], records["fractured"], config.confirm_strain)
+        if np.all(np.isfinite(eps_b)):
+            break
+    if progress is True:
+        bar.close()
+    records = {k: np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
+    records["fracture_strain"] = fracture_strain(records["strain"], records["fractured"],
+                                                 config.confirm_strain)
+    return state, records, snapshots
+
+
+def summarise(records) -> dict:
+    """Mean and spread over realisations of one batch (arrays over the record axis)."""
+    eps_b = records["fracture_strain"]
+    ok = np.isfinite(eps_b)
+    n = int(ok.sum())
+
+    def band(name):
+        x = np.asarray(records[name], float)
+        std = x.std(axis=0, ddof=1) if x.shape[0] > 1 else np.zeros(x.shape[1])
+        return x.mean(axis=0), std
+
+    out = {"strain": np.asarray(records["strain"], float).mean(axis=0)}
+    for name, key in (("stress", "stress_mean"), ("drag_stress", "drag_stress_mean"),
+                      ("n_total", "n_total_mean"), ("n_stable", "n_stable_mean"),
+                      ("n_labile", "n_labile_mean"), ("stable_fraction", "P_of_strain"),
+                      ("labile_saturation", "saturation_of_strain")):
+        mean, std = band(name)
+        out[key] = mean
+        out[key.removesuffix("_mean") + "_std"] = std
+    out["fracture_strain"] = eps_b
+    out["n_fractured"] = n
+    out["fracture_strain_mean"] = float(np.mean(eps_b[ok])) if n else float("nan")
+    out["fracture_strain_sem"] = (float(np.std(eps_b[ok], ddof=1) / math.sqrt(n)) if n > 1
+                                  else float("nan"))
+    peak = np.asarray(records["stress"], float).max(axis=1)
+    out["peak_stress"] = peak
+    i_peak = np.asarray(records["stress"], float).argmax(axis=1)
+    out["drag_at_peak"] = np.asarray(records["drag_stress"], float)[np.arange(len(peak)), i_peak]
+    return out

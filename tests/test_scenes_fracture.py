@@ -1,0 +1,52 @@
+"""Constant-stress scene: no fracture without load; a cut sample is fractured at once."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import nanogel_jax as ng
+from nanogel_jax.analysis.fracture import fractured
+from nanogel_jax.lattice import N_PERIM
+from nanogel_jax.scenes.creep import Creep, run_creep
+
+
+def _cut_column(model, state, column):
+    """Empty every slot joining a unit of column <= ``column`` to one of column > ``column``."""
+    col = jnp.asarray(model.topology.unit_col)
+    b = state.bonds
+    ci, cj = col[b.i // N_PERIM], col[b.j // N_PERIM]
+    across = (jnp.minimum(ci, cj) <= column) & (jnp.maximum(ci, cj) > column)
+    return state.replace(bonds=b.replace(weight=jnp.where(across, 0.0, b.weight),
+                                         bonded=b.bonded & ~across))
+
+
+def _batch(model, params, seeds):
+    st = ng.stack_states([ng.init_state(model, s) for s in seeds])
+    return ng.prepare(model.replace(loading="free"), st, params, n_equilibrate=100, notch=False)
+
+
+def test_zero_load_never_fractures():
+    model = ng.make_model(2, 3, loading="stress")
+    params = ng.Params(P=0.5, stress=0.0)
+    out = run_creep(model, _batch(model, params, [0, 1]), params,
+                    Creep(horizon=2000, check_every=250))
+    assert not out["broken"].any()
+    assert np.all(out["fracture_step"] == -1) and np.all(np.isnan(out["fracture_time"]))
+
+
+def test_cut_sample_fractures_at_first_check():
+    # reform off: cut bonds at r ~ 1 would otherwise reform within a step or two
+    model = ng.make_model(2, 4, loading="stress", reform=False)
+    params = ng.Params(P=0.5, stress=0.005)
+    state = _batch(model, params, [3, 4])
+    intact = [bool(fractured(model, jax.tree_util.tree_map(lambda x, b=b: x[b], state), params))
+              for b in range(2)]
+    assert not any(intact)
+    cut = _cut_column(model, state, column=1)
+    config = Creep(horizon=1000, check_every=100)
+    out = run_creep(model, cut, params, config)
+    assert out["broken"].all()
+    np.testing.assert_array_equal(out["fracture_step"], [config.check_every] * 2)
+    np.testing.assert_allclose(out["fracture_time"], config.check_every * params.dt)
+    held = run_creep(model, state, params, config)  # the uncut control holds
+    assert not held["broken"].any()

@@ -1,0 +1,126 @@
+"""Constant-velocity stretch: small-strain modulus against a linear solve; fracture strain."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+import nanogel_jax as ng
+from nanogel_jax.params import LSM_A
+from nanogel_jax.scenes.stretch import Stretch, fracture_strain, run_stretch
+
+
+def _springs(model, state, params):
+    """All springs of the network as (node a, node b, U'(r), U''(r)) from the topology."""
+    pos = np.asarray(state.positions, float).reshape(-1, 2)
+    U = model.topology.n_units
+    a, b, kap, kind = [], [], [], []
+    for u in range(U):
+        for k in range(1, 7):
+            a += [7 * u, 7 * u + k]
+            b += [7 * u + k, 7 * u + k % 6 + 1]
+            kap += [float(params.kappa)] * 2
+            kind += ["lsm", "lsm"]
+    bd = state.bonds
+    i, j = np.asarray(bd.i), np.asarray(bd.j)
+    conn = np.asarray(bd.connected())
+    rep = np.asarray(bd.occupied) & np.asarray(bd.bonded) & ~conn
+    node = lambda p: 7 * (p // 6) + p % 6 + 1
+    for s in np.nonzero(conn | rep)[0]:
+        r = np.linalg.norm(pos[node(j[s])] - pos[node(i[s])])
+        if r < float(params.r_cut):
+            a.append(node(i[s]))
+            b.append(node(j[s]))
+            kap.append(float(params.kappa_inter))
+            kind.append("lsm" if conn[s] else "rep")
+    a, b, kap = np.array(a), np.array(b), np.array(kap)
+    d = pos[b] - pos[a]
+    r = np.linalg.norm(d, axis=1)
+    lsm = np.array([k == "lsm" for k in kind])
+    du = np.where(lsm, kap * (r - LSM_A / (2 * r**2)), -kap * LSM_A / (2 * r**2))
+    d2u = np.where(lsm, kap * (1 + LSM_A / r**3), kap * LSM_A / r**3)
+    return pos, a, b, d / r[:, None], r, du, d2u
+
+
+def _stiffness(model, state, params):
+    r"""Hessian of the network energy, :math:`K = \sum U'' nn^T + (U'/r)(I - nn^T)` per pair,
+    and the residual force at ``state`` (numpy, independent of the jax force code)."""
+    pos, a, b, n, r, du, d2u = _springs(model, state, params)
+    N = len(pos)
+    force = np.zeros((N, 2))
+    np.add.at(force, a, du[:, None] * n)
+    np.add.at(force, b, -du[:, None] * n)
+    nn = n[:, :, None] * n[:, None, :]
+    blocks = d2u[:, None, None] * nn + (du / r)[:, None, None] * (np.eye(2) - nn)
+    rows, cols, vals = [], [], []
+    for p, q, sgn in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+        for x in range(2):
+            for y in range(2):
+                rows.append(2 * p + x)
+                cols.append(2 * q + y)
+                vals.append(sgn * blocks[:, x, y])
+    K = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(2 * N, 2 * N))
+    return K, force
+
+
+def _linear_modulus(model, state, params):
+    r""":math:`d\sigma/d\varepsilon` of the linearised network with both edges clamped."""
+    t = model.topology
+    K, _ = _stiffness(model, state, params)
+    left = np.repeat(t.left_edge.reshape(-1), 2)
+    right = np.repeat(t.right_edge.reshape(-1), 2)
+    clamped = left | right
+    u_c = np.zeros(clamped.sum())
+    xdof = np.tile([True, False], t.n_nodes)
+    u_c[(left & xdof)[clamped]] = -1.0  # left edge moved by delta = 1 along -x
+    Kff = K[~clamped][:, ~clamped]
+    Kfc = K[~clamped][:, clamped]
+    u = np.zeros(2 * t.n_nodes)
+    u[clamped] = u_c
+    u[~clamped] = spla.spsolve(Kff.tocsc(), -Kfc @ u_c)
+    reaction = K @ u  # = minus the change of the network force
+    return t.length0 * reaction[right & xdof].sum() / t.height0
+
+
+def test_small_strain_slope_is_the_linear_modulus(x64):
+    free = ng.make_model(2, 3, kinetics=False)
+    params = ng.Params(speed=1e-4)
+    state = ng.prepare(free, ng.init_state(free, 0), params, n_equilibrate=20_000, notch=False)
+    _, residual = _stiffness(free, state, params)
+    assert np.abs(residual).max() < 1e-8  # relaxed: the linearisation point is an equilibrium
+    E = _linear_modulus(free, state, params)
+    assert E > 0
+    pull = free.replace(loading="velocity")
+    _, traj = ng.run(pull, state, params, 20_000, record_every=500,
+                     observables=("strain", "stress"))
+    eps, sig = traj.records["strain"][20:], traj.records["stress"][20:]  # after the transient
+    slope, _ = np.polyfit(eps, sig, 1)
+    assert eps[-1] < 6e-3
+    np.testing.assert_allclose(slope, E, rtol=0.02)
+
+
+def test_fracture_strain_from_records():
+    strain = np.linspace(0, 0.1, 11)[None].repeat(3, 0)
+    fr = np.zeros((3, 11), bool)
+    fr[0, 4:] = True  # fractured at 0.04 for good
+    fr[1, 2:4] = True  # disconnected briefly, healed: intact at the end
+    fr[2, 9:] = True  # fractured at 0.09, not yet confirmed over 0.02
+    out = fracture_strain(strain, fr, confirm_strain=0.02)
+    np.testing.assert_allclose(out[0], 0.04)
+    assert np.isnan(out[1]) and np.isnan(out[2])
+
+
+def test_stretch_of_a_cut_sample_stops_at_once():
+    from test_scenes_fracture import _batch, _cut_column
+
+    model = ng.make_model(2, 3, loading="velocity", reform=False)
+    params = ng.Params(P=1.0, speed=1e-2)
+    state = _cut_column(model, _batch(model, params, [0, 1]), column=0)
+    config = Stretch(max_strain=0.2, record_strain=0.002, chunk_records=5, confirm_strain=0.006)
+    _, rec, snaps = run_stretch(model, state, params, config)
+    np.testing.assert_allclose(rec["fracture_strain"], rec["strain"][:, 0], rtol=1e-6)
+    assert rec["strain"].shape[1] == 5  # one chunk: the batch stopped early
+    assert len(snaps) == 1
+    with pytest.raises(ValueError, match="speed"):
+        run_stretch(model, state, params.replace(speed=0.0), config)

@@ -1,0 +1,45 @@
+"""Scenes compile only what they use: switches are Python ``if`` on static fields."""
+
+import jax
+import jax.extend
+import jax.numpy as jnp
+
+import nanogel_jax as ng
+from nanogel_jax.model import make_step
+
+
+def _primitives(model):
+    params = ng.Params()
+    state = ng.init_state(model, 0)
+    jaxpr = jax.make_jaxpr(lambda s, p: make_step(model)(s, p, jnp.array(True)))(state, params)
+    names = []
+
+    def walk(jp):
+        for eqn in jp.eqns:
+            names.append(eqn.primitive.name)
+            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+                walk(sub)
+
+    walk(jaxpr.jaxpr)
+    return names, str(jaxpr)
+
+
+def test_excluded_volume_is_a_static_mask_not_a_traced_branch():
+    off, text_off = _primitives(ng.make_model(2, 3, loading="stress"))
+    on, text_on = _primitives(ng.make_model(2, 3, loading="stress", excluded_volume=True))
+    # on: every occupied slot repels; off: the repulsion is masked to once-bonded pairs
+    # (one `and` per force evaluation, 4 per RK4 step, plus one in the stress observable's
+    # force if recorded), and nothing else differs
+    assert text_off != text_on
+    assert off.count("and") - on.count("and") == 4
+    assert sorted(set(off)) == sorted(set(on))
+
+
+def test_reform_off_compiles_no_candidate_refresh_and_free_compiles_no_clamp():
+    with_reform, _ = _primitives(ng.make_model(2, 3, loading="velocity"))
+    without, _ = _primitives(ng.make_model(2, 3, loading="velocity", reform=False))
+    assert "cond" in with_reform and "cond" not in without
+    assert "sort" not in without
+    frozen, _ = _primitives(ng.make_model(2, 3, loading="free", kinetics=False))
+    assert len(frozen) < len(without)
+    assert "cond" not in frozen

@@ -123,8 +123,12 @@ def estimate_memory(model: Model, params: Params, n_steps: int, record_every: in
                     sweep: tuple[str, ...] = (), dtype=None) -> MemoryEstimate:
     """Bytes per realisation and fixed bytes of the loading phase (see the module
     docstring): two compilations of one recording block, for 1 and 2 members, plus the
-    records of all ``n_steps // record_every`` blocks."""
+    records of all ``n_steps // record_every`` blocks. Kept per model and arguments."""
     one = init_state(model, 0, dtype)
+    memo = model.__dict__.setdefault("_memory_estimates", {})
+    key = (n_steps, record_every, tuple(observables), stop, tuple(sweep), str(one.positions.dtype))
+    if key in memo:
+        return memo[key]
     dtype = one.positions.dtype
     sizes = []
     for b in (1, 2):
@@ -135,7 +139,8 @@ def estimate_memory(model: Model, params: Params, n_steps: int, record_every: in
     shapes = jax.eval_shape(lambda s: {n: f(model, s, params) for n, f in obs.items()}, one)
     record = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(shapes))
     per = sizes[1] - sizes[0]
-    return MemoryEstimate(per + record * (n_steps // record_every - 1), sizes[0] - per)
+    memo[key] = MemoryEstimate(per + record * (n_steps // record_every - 1), sizes[0] - per)
+    return memo[key]
 
 
 @dataclasses.dataclass

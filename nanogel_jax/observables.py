@@ -159,31 +159,3 @@ OBSERVABLES.update({
     "bonded_pair_length": bonded_pair_length,
     "expected_bonds": expected_bonds,
 })
-
-
-# --- gradient observables (appended) ----------------------------------------------------
-
-
-def bonded_pair_length(model, state, params):
-    r"""Distance of every once-bonded pair, 0 for the other slots, ``(C,)``.
-
-    With excluded volume off, only once-bonded pairs carry force (connected: the LSM
-    spring, broken: the repulsion), and that force jumps at :math:`r_c`. A run in which
-    no pair bonded at two consecutive records is on different sides of ``r_cut`` at
-    them (recorded every step) has no force discontinuity, so pathwise gradients
-    through it are exact.
-    """
-    _, r = potentials.slot_vectors(state.positions, state.bonds)
-    return jnp.where(state.bonds.occupied & state.bonds.bonded, r, 0.0)
-
-
-def expected_bonds(model, state, params):
-    r"""Sum of the connected weights :math:`\sum_s w_s` (the bond count for 0/1 weights;
-    the expected count for the relaxed, mean-field bonds)."""
-    return jnp.sum(jnp.where(state.bonds.occupied, state.bonds.weight, 0.0))
-
-
-OBSERVABLES.update({
-    "bonded_pair_length": bonded_pair_length,
-    "expected_bonds": expected_bonds,
-})

@@ -1,0 +1,68 @@
+"""Recovery of known parameters by the optax fits (small versions of the documented fits)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import nanogel_jax as ng
+from nanogel_jax.gradients import tune
+
+
+def relaxed_sample(rows, cols):
+    """A sample with frozen bonds (kinetics off) relaxed from its lattice, ready to pull."""
+    free = ng.make_model(rows, cols, kinetics=False, r_cut=1.5)
+    state = ng.init_state(free, 0, dtype=jnp.float64)
+    state, _ = ng.run(free, state, ng.Params(), 2000)
+    state = state.replace(step=state.step * 0, reference=state.positions)
+    return free.replace(loading="velocity"), state
+
+
+def test_deterministic_recovery_from_30_percent(x64):
+    model, state = relaxed_sample(3, 4)
+    truth = ng.Params(speed=0.05)
+    n, every = 400, 20
+    _, traj = ng.run(model, state, truth, n, record_every=every, observables=("stress",))
+    objective = tune.curve_objective(model, state, traj.records["stress"],
+                                     wrt=("kappa_inter", "mobility"), n_steps=n,
+                                     record_every=every)
+    start = truth.replace(kappa_inter=1.3 * truth.kappa_inter, mobility=0.7 * truth.mobility)
+    lines = []
+    res = tune.fit(objective, start, ("kappa_inter", "mobility"), n_iter=40, report=lines.append)
+    assert len(lines) == len(res.history) and "loss" in lines[0]
+    assert res.history[-1]["loss"] < 1e-3 * res.history[0]["loss"]
+    for name in ("kappa_inter", "mobility"):
+        got, want = getattr(res.params, name), getattr(truth, name)
+        assert abs(got - want) < 0.01 * want, (name, got, want)
+
+
+def test_fit_rejects_bad_transforms():
+    with pytest.raises(ValueError, match="transform of 'kT' must be one of"):
+        tune.fit(lambda p: (0.0, {}), ng.Params(), ("kT",), transforms={"kT": "exp"})
+    with pytest.raises(ValueError, match="start value of U0_labile = -1.0 must be > 0"):
+        tune.fit(lambda p: (0.0, {}), ng.Params(U0_labile=-1.0), ("U0_labile",),
+                 transforms={"U0_labile": "log"})
+
+
+@pytest.mark.slow  # ~1-3 min: 20 ensemble runs of 32 realisations
+def test_stochastic_recovery_within_three_standard_errors():
+    """Ensemble-mean stress-strain of a 2x3 sample (P = 0.5, stable bonds hold it
+    together) from U0_labile = 80, fitted from a 15% perturbed start by score-function
+    gradients; the result must lie within 3 of its own standard errors."""
+    prep = ng.make_model(2, 3)
+    base = ng.Params(P=0.5)
+
+    def states(seeds):
+        return ng.prepare(prep, ng.stack_states([ng.init_state(prep, s) for s in seeds]), base,
+                          notch=False)
+
+    model = prep.replace(loading="velocity")
+    truth = base.replace(speed=0.02, U0_labile=80.0)
+    n, every = 3000, 300
+    target = ng.run(model, states(range(100, 132)), truth, n, record_every=every,
+                    observables=("stress",))[1].records["stress"]
+    res = tune.fit_ensemble_curve(model, states(range(32)), truth.replace(U0_labile=92.0),
+                                  target, wrt=("U0_labile",), n_steps=n, record_every=every,
+                                  n_iter=20, transforms={"U0_labile": "log"}, report=None)
+    se = res.stderr["U0_labile"]
+    assert 0 < se < 0.1 * 80.0  # an informative fit
+    assert abs(res.params.U0_labile - 80.0) < 3 * se, (res.params.U0_labile, se)

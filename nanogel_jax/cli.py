@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "nanogel_jax.cli_core",
     "nanogel_jax.glsm.cli",
     "nanogel_jax.scenes.cli",
+    "nanogel_jax.gradients.cli",
 )
 
 

@@ -66,3 +66,13 @@ def test_stochastic_recovery_within_three_standard_errors():
     se = res.stderr["U0_labile"]
     assert 0 < se < 0.1 * 80.0  # an informative fit
     assert abs(res.params.U0_labile - 80.0) < 3 * se, (res.params.U0_labile, se)
+
+
+def test_tune_cli_rejects_static_field_and_missing_target(capsys, tmp_path):
+    from nanogel_jax.cli import main
+
+    assert main(["tune", "--rows", "2", "--cols", "3", "--fit", "rows", "--truth",
+                 "kappa_inter=0.2", "--out", str(tmp_path / "a")]) == 2
+    assert "'rows'" in capsys.readouterr().err
+    assert main(["tune", "--rows", "2", "--cols", "3", "--out", str(tmp_path / "b")]) == 2
+    assert "exactly one of --target" in capsys.readouterr().err

@@ -194,13 +194,6 @@ def _take_rows(tree, rows, sharding):
         sharding)
 
 
-def _free(model: Model) -> Model:
-    """The model's unloaded twin for preparation, made once (``prepare`` would make a new
-    one per call, and a new model compiles anew)."""
-    return model.__dict__.setdefault("_free_twin", model.replace(loading="free")) \
-        if model.loading != "free" else model
-
-
 def _run_chunk(model, params, chunk: Members, *, n_steps, record_every, names, stop,
                n_equilibrate, notch, compact_every, dtype, sharding, n_dev) -> dict:
     """Prepare and load one chunk; returns ``records``, ``stop_step`` per member row."""
@@ -208,7 +201,7 @@ def _run_chunk(model, params, chunk: Members, *, n_steps, record_every, names, s
     state = stack_states([init_state(model, int(s), dtype) for s in chunk.seeds])
     p = batched_params(params, chunk.values, state.positions.dtype)
     state, p = distributed.shard_batch(state, sharding), distributed.shard_batch(p, sharding)
-    state = prepare(_free(model), state, p, n_equilibrate=n_equilibrate, notch=notch)
+    state = prepare(model, state, p, n_equilibrate=n_equilibrate, notch=notch)
     n_rec = n_steps // record_every
     out: dict[str, np.ndarray] = {}
     written = np.zeros(B, int)

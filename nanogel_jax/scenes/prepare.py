@@ -40,6 +40,14 @@ def default_notch(model: Model) -> bool:
     return model.topology.n_units > SMALL_SAMPLE_UNITS
 
 
+def unloaded(model: Model) -> Model:
+    """The model's unloaded twin (``loading="free"``), made once per model and cached, so
+    preparing realisations of a loaded model compiles the equilibration only once."""
+    if model.loading == "free":
+        return model
+    return model.__dict__.setdefault("_unloaded_twin", model.replace(loading="free"))
+
+
 def prepare(
     model: Model,
     state: NetworkState,
@@ -50,8 +58,7 @@ def prepare(
 ) -> NetworkState:
     """Prepare one realisation or a batch (see the module docstring); returns the state
     at step 0 of the loading phase."""
-    if model.loading != "free":
-        model = model.replace(loading="free")
+    model = unloaded(model)
     n_eq = default_equilibration_steps(model) if n_equilibrate is None else n_equilibrate
     notch = default_notch(model) if notch is None else bool(notch)
     if n_eq:

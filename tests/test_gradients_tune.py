@@ -17,6 +17,7 @@ def relaxed_sample(rows, cols):
     return free.replace(loading="velocity"), state
 
 
+@pytest.mark.slow  # ~1-2 min on 2 shared cores: a float64 RK4 gradient compile + 20 fits
 def test_deterministic_recovery_from_30_percent(x64):
     model, state = relaxed_sample(3, 4)
     truth = ng.Params(speed=0.05)
@@ -43,7 +44,7 @@ def test_fit_rejects_bad_transforms():
                  transforms={"U0_labile": "log"})
 
 
-@pytest.mark.slow  # ~1-3 min: 20 ensemble runs of 32 realisations
+@pytest.mark.slow  # ~4 min on 2 shared cores: 20 ensemble runs of 32 realisations
 def test_stochastic_recovery_within_three_standard_errors():
     """Ensemble-mean stress-strain of a 2x3 sample (P = 0.5, stable bonds hold it
     together) from U0_labile = 80, fitted from a 15% perturbed start by score-function
@@ -64,6 +65,7 @@ def test_stochastic_recovery_within_three_standard_errors():
                                   target, wrt=("U0_labile",), n_steps=n, record_every=every,
                                   n_iter=20, transforms={"U0_labile": "log"}, report=None)
     se = res.stderr["U0_labile"]
+    print(f"U0_labile fitted {res.params.U0_labile:.3f} +- {se:.3f} (true 80, start 92)")
     assert 0 < se < 0.1 * 80.0  # an informative fit
     assert abs(res.params.U0_labile - 80.0) < 3 * se, (res.params.U0_labile, se)
 

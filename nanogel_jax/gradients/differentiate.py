@@ -30,9 +30,8 @@ from ..state import OVERFLOW_BITS, SLOT_OVERFLOW, NetworkState
 from . import estimators
 from .rollout import check_schedule, resolve_observables, rollout
 
-# Horizon (steps) past which pathwise gradients of a network with bond events were
-# measured to grow by orders of magnitude (docs/gradients.md, "Chaotic horizons").
-LONG_HORIZON_STEPS = 20_000
+# Growth of a forward-mode sensitivity over the run past which ``jacobian`` warns.
+GROWTH_WARNING = 1e3
 
 
 def _step_fn(model: Model, estimator: str, wrt: tuple[str, ...]):
@@ -77,12 +76,6 @@ def _inputs(model, state, params, n_steps, estimator, events, record_every, chec
     elif events is not None:
         raise ValueError("events are replayed only by estimator='pathwise' on a model with "
                          "kinetics; the other estimators draw or average the events")
-    if estimator == "pathwise" and model.kinetics and n_steps > LONG_HORIZON_STEPS:
-        warnings.warn(
-            f"pathwise gradient over {n_steps} steps with bond events: past about "
-            f"{LONG_HORIZON_STEPS} steps the replayed dynamics was measured to amplify "
-            f"perturbations strongly (docs/gradients.md); the gradient is exact for this "
-            f"realisation but may be useless as an estimate", RuntimeWarning, stacklevel=3)
     start = jnp.int32(int(np.max(np.asarray(state.step))))
     return state, xs, start, batched, schedule
 
@@ -236,8 +229,29 @@ def jacobian(
     theta = _theta(params, wrt, state.positions.dtype)
     recs, jac, err = _grown(model, state, lambda st: fn(theta, st, params, xs, start),
                             lambda out: out[2])
-    return ({k: np.asarray(v) for k, v in recs.items()},
-            {k: {p: _tangent(d) for p, d in v.items()} for k, v in jac.items()})
+    jac = {k: {p: _tangent(d) for p, d in v.items()} for k, v in jac.items()}
+    _warn_on_growth(jac, batched)
+    return {k: np.asarray(v) for k, v in recs.items()}, jac
+
+
+def _warn_on_growth(jac, batched: bool) -> None:
+    """Warn where a sensitivity grew by more than ``GROWTH_WARNING`` from the first record
+    to the last: the trajectory amplifies perturbations (chaos, or forces jumping at
+    r_c), and gradients over such horizons are exact for the realisation but useless
+    as estimates of anything smoother."""
+    for name, per_param in jac.items():
+        if name == "log_prob":
+            continue
+        for p, d in per_param.items():
+            d = d if batched else d[None]
+            if d.shape[1] < 2:
+                continue
+            size = np.sqrt(np.sum(d.reshape(d.shape[0], d.shape[1], -1) ** 2, axis=(0, 2)))
+            if size[0] > 0 and size[-1] > GROWTH_WARNING * size[0]:
+                warnings.warn(f"d {name} / d {p} grew by a factor {size[-1] / size[0]:.3g} "
+                              f"over the run: the dynamics amplifies perturbations on this "
+                              f"horizon (see docs/gradients.md, chaotic horizons)",
+                              RuntimeWarning, stacklevel=3)
 
 
 def _tangent(d):

@@ -13,7 +13,7 @@ reaches the mechanical parameters (``kappa``, ``kappa_inter``, ``mobility``, ``d
 ``stress``, ``speed``), not the kinetic ones (``kT``, ``U0_*``, ``r0``, ``reform_*``,
 ``mass``): with the events fixed they do not enter at all, and asking for them raises.
 It is exact only while no force-bearing pair crosses :math:`r_c` (the force jumps
-there; check with the ``max_bond_length`` observable).
+there; check with the ``bonded_pair_length`` observable).
 
 **relaxed mean-field bonds** (:func:`relaxed_step`). Each slot carries the probability
 :math:`w` that it is connected (the force code multiplies by the weight), updated with

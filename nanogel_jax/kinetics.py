@@ -59,9 +59,17 @@ def log_rupture_rate(r, labile, params: Params):
     return log_nu + params.r0 * tension(r, params.kappa_inter) / params.kT - U0
 
 
+def _log_prefactor(params: Params):
+    r""":math:`\log K_{f0}` of labile and stable bonds (``-inf`` where the prefactor is 0)."""
+    def log_or_minus_inf(x):
+        positive = x > 0
+        return jnp.where(positive, jnp.log(jnp.where(positive, x, 1.0)), -jnp.inf)
+
+    return log_or_minus_inf(params.reform_labile), log_or_minus_inf(params.reform_stable)
+
+
 def log_reform_rate(r, labile, params: Params, reform_law: str = "published"):
     r""":math:`\log K_f` of a broken bond (``-inf`` where the prefactor is zero)."""
-    prefactor = jnp.where(labile, params.reform_labile, params.reform_stable)
     log_nu = 0.5 * jnp.log(params.kappa_inter / params.mass)
     k = params.kappa_inter
     if reform_law == "published":
@@ -72,9 +80,9 @@ def log_reform_rate(r, labile, params: Params, reform_law: str = "published"):
         expo = (params.r0 * tension(r, k) - dU) / params.kT
     else:
         raise ValueError(f"reform_law must be one of {REFORM_LAWS}, got {reform_law!r}")
-    positive = prefactor > 0
-    log_pref = jnp.log(jnp.where(positive, prefactor, 1.0))
-    return jnp.where(positive, log_nu + log_pref + expo, -jnp.inf)
+    log_pref_l, log_pref_s = _log_prefactor(params)
+    # the logs are taken on the scalars; each slot only selects its type's constant
+    return jnp.where(labile, log_nu + log_pref_l, log_nu + log_pref_s) + expo
 
 
 def _log_one_minus_exp_neg_exp(z):
@@ -112,26 +120,40 @@ def slot_probabilities(r, bonds: BondTable, params: Params, scheme: str, reform_
     return step_probabilities(log_kr, log_kf, params.dt, scheme)
 
 
+def _relaxation(log_kdt):
+    r""":math:`1 - e^{-K\Delta t}` from :math:`\log(K\Delta t)` (clipped where it is 1)."""
+    return -jnp.expm1(-jnp.exp(jnp.minimum(log_kdt, _LOG_KDT_MAX)))
+
+
 def event_probability(r, connected, bonds: BondTable, params: Params, scheme: str,
                       reform_law: str, reform: bool = True):
     r"""Probability of this step's event of every slot: break if connected, else form.
 
     The same law as :func:`step_probabilities`, evaluated once per slot for the event
-    that can happen (the compiled loop's hot path); in linear space but overflow-free:
-    :math:`\sigma(\pm(\log K_r - \log K_f))\,(1 - e^{-e^{\min(z, 30)}})` with
-    :math:`z = \log((K_r + K_f)\Delta t)`.
+    that can happen (the compiled loop's hot path), with three transcendentals per slot
+    and overflow-free. Exact scheme, with :math:`d = \log K_r - \log K_f`,
+    :math:`m = \max(\log K_r, \log K_f)` and :math:`e = e^{-|d|} \le 1`:
+
+    .. math:: \frac{K_{event}}{K_r + K_f} = \frac{[\pm d > 0] + [\pm d \le 0]\,e}{1 + e},
+              \qquad (K_r + K_f)\Delta t = e^{m + \log\Delta t}(1 + e)
+
+    (sign + for a connected slot, - for a broken one), then
+    :math:`p = \text{share}\,(1 - e^{-(K_r + K_f)\Delta t})`.
     """
     log_kr = log_rupture_rate(r, bonds.labile, params)
-    if not reform:  # no reformation at all: rupture is a plain Poisson clock
-        return -jnp.expm1(-jnp.exp(jnp.minimum(log_kr + jnp.log(params.dt), _LOG_KDT_MAX)))
-    log_kf = log_reform_rate(r, bonds.labile, params, reform_law)
     log_dt = jnp.log(params.dt)
+    if not reform:  # no reformation at all: rupture is a plain Poisson clock
+        return _relaxation(log_kr + log_dt)
+    log_kf = log_reform_rate(r, bonds.labile, params, reform_law)
     if scheme == "exact":
-        z = jnp.logaddexp(log_kr, log_kf) + log_dt
-        share = jax.nn.sigmoid(jnp.where(connected, log_kr - log_kf, log_kf - log_kr))
-        return share * -jnp.expm1(-jnp.exp(jnp.minimum(z, _LOG_KDT_MAX)))
-    z = jnp.where(connected, log_kr, log_kf) + log_dt
-    return -jnp.expm1(-jnp.exp(jnp.minimum(z, _LOG_KDT_MAX)))
+        d = log_kr - log_kf  # +inf where K_f = 0
+        e = jnp.exp(-jnp.abs(d))
+        favoured = jnp.where(connected, d > 0, d <= 0)  # the event's rate is the larger
+        share = jnp.where(favoured, 1.0, e) / (1.0 + e)
+        m = jnp.maximum(log_kr, log_kf)
+        kdt = jnp.exp(jnp.minimum(m + log_dt, _LOG_KDT_MAX)) * (1.0 + e)
+        return share * -jnp.expm1(-kdt)
+    return _relaxation(jnp.where(connected, log_kr, log_kf) + log_dt)
 
 
 def accept_formations(proposed, connected, bonds: BondTable, inter_valence: int):
@@ -158,6 +180,19 @@ def accept_formations(proposed, connected, bonds: BondTable, inter_valence: int)
             & take(ok_flat, bonds.rank_j * Np + bonds.j))
 
 
+def materialise(flags):
+    r"""``flags`` (bool), computed once however many kernels read them.
+
+    XLA fuses cheap elementwise producers into every consumer, so without this the
+    draws, the probabilities and the valence logic behind a flag are recomputed in each
+    kernel that reads it (the four RK4 force stages among them: 2x the kinetics cost).
+    A square root is exact on {0, 1} and counts as expensive, which XLA never
+    duplicates; ``optimization_barrier`` does not help, it is removed before fusion on
+    the CPU (benchmarks/NOTES.md).
+    """
+    return jnp.sqrt(flags.astype(jnp.float32)) > 0.5
+
+
 def kinetics_step(
     bonds: BondTable,
     r,
@@ -178,12 +213,19 @@ def kinetics_step(
     connected = bonds.connected()
     p = event_probability(r, connected, bonds, params, scheme, reform_law, reform)
     finite = jnp.all(jnp.isfinite(p))
-    event = u < p
+    event = materialise(u < p)
     breaks = connected & (event | (r >= params.r_cut))
-    stays = connected & ~breaks
-    if reform:
-        proposed = bonds.occupied & ~connected & (r < params.r_cut) & event
-        stays = stays | accept_formations(proposed, connected, bonds, inter_valence)
-    weight = stays.astype(bonds.weight.dtype)
-    new = bonds.replace(weight=weight, bonded=bonds.bonded | stays)
-    return new, jnp.where(finite, 0, NONFINITE_RATES).astype(jnp.int32)
+    proposed = bonds.occupied & ~connected & (r < params.r_cut) & event if reform else None
+
+    def update(weight_bonded):
+        stays = connected & ~breaks
+        if reform:
+            stays = stays | accept_formations(proposed, connected, bonds, inter_valence)
+        stays = materialise(stays)
+        return stays.astype(bonds.weight.dtype), weight_bonded[1] | stays
+
+    # Events are rare: most steps skip the valence logic and the table update entirely
+    # (a real branch for one realisation; under vmap both sides run and are selected).
+    changed = jnp.any(breaks | proposed) if reform else jnp.any(breaks)
+    weight, bonded = jax.lax.cond(changed, update, lambda wb: wb, (bonds.weight, bonds.bonded))
+    return bonds.replace(weight=weight, bonded=bonded), jnp.where(finite, 0, NONFINITE_RATES).astype(jnp.int32)

@@ -133,10 +133,13 @@ class Model:
         force, _, _ = self._edge_templates
         return params.stress * jnp.asarray(force, dtype=jnp.result_type(params.stress, float))
 
-    def vector_field(self, t, positions, args):
-        r"""Overdamped velocity :math:`\mu (F + F^{ext})`; clamped nodes move as prescribed."""
+    def vector_field(self, t, positions, args, geometry=None):
+        r"""Overdamped velocity :math:`\mu (F + F^{ext})`; clamped nodes move as prescribed.
+
+        ``geometry``: the slot components of ``positions`` if already computed.
+        """
         bonds, params = args
-        f = potentials.network_forces(positions, bonds, params, self.excluded_volume)
+        f = potentials.network_forces(positions, bonds, params, self.excluded_volume, geometry)
         ext = self.external_force(params)
         if ext is not None:
             f = f + ext.astype(f.dtype)
@@ -235,11 +238,12 @@ def make_step(model: Model, replay: bool = False):
 
             bonds, neighbours, err = jax.lax.cond(refresh_now, do_refresh, no_refresh,
                                                   (bonds, neighbours))
+        geometry = potentials.slot_components(state.positions, bonds)  # shared with k1
         if replay:
             bonds = bonds.replace(weight=weight.astype(bonds.weight.dtype),
                                   bonded=bonds.bonded | (weight > 0.5))
         elif model.kinetics:
-            _, r = potentials.slot_vectors(state.positions, bonds)
+            r = geometry[2]
             u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)
             bonds, kerr = kinetics.kinetics_step(
                 bonds, r, u, params, inter_valence=inter_valence, scheme=model.scheme,
@@ -247,8 +251,9 @@ def make_step(model: Model, replay: bool = False):
             )
             err = err | kerr
         t = state.step.astype(state.positions.dtype) * params.dt
-        positions = integrator.step(model.vector_field, t, state.positions, (bonds, params),
-                                    params.dt)
+        args = (bonds, params)
+        k1 = model.vector_field(t, state.positions, args, geometry)
+        positions = integrator.step(model.vector_field, t, state.positions, args, params.dt, k1)
         positions = model.clamp(positions, state.reference, state.step + 1, params)
         err = err | jnp.where(jnp.all(jnp.isfinite(positions)), 0, NONFINITE_POSITIONS)
         new = state.replace(

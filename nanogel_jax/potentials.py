@@ -162,13 +162,15 @@ def slot_energy(r, bonds: BondTable, params: Params, excluded_volume: bool = Fal
     return jnp.where(live, e, 0.0)
 
 
-def inter_forces(positions, bonds: BondTable, params: Params, excluded_volume: bool = False):
+def inter_forces(positions, bonds: BondTable, params: Params, excluded_volume: bool = False,
+                 geometry=None):
     r"""Forces of the inter-unit slots on the perimeter nodes, ``(U, 6, 2)``.
 
     Each node sums its incident slots: :math:`\sum_m s_m\, g_m\, \hat d_m`
     (:math:`s = +1` on the j end, -1 on the i end): a gather, no scatter.
+    ``geometry`` is ``slot_components(positions, bonds)`` when the caller has it already.
     """
-    dx, dy, r = slot_components(positions, bonds)
+    dx, dy, r = slot_components(positions, bonds) if geometry is None else geometry
     g = slot_force(r, bonds, params, excluded_volume)
     g_over_r = g / jnp.where(r > 0, r, 1.0)
     fx = gather_incident(g_over_r * dx, bonds)
@@ -176,9 +178,10 @@ def inter_forces(positions, bonds: BondTable, params: Params, excluded_volume: b
     return jnp.stack([fx, fy], axis=-1).reshape(positions.shape[0], N_PERIM, 2)
 
 
-def network_forces(positions, bonds: BondTable, params: Params, excluded_volume: bool = False):
+def network_forces(positions, bonds: BondTable, params: Params, excluded_volume: bool = False,
+                   geometry=None):
     """Total internal force on every node, ``(U, 7, 2)``: intra springs plus inter slots."""
-    f_inter = inter_forces(positions, bonds, params, excluded_volume)
+    f_inter = inter_forces(positions, bonds, params, excluded_volume, geometry)
     return intra_forces(positions, params) + jnp.pad(f_inter, ((0, 0), (1, 0), (0, 0)))
 
 

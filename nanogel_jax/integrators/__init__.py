@@ -1,8 +1,10 @@
 """Explicit one-step integrators behind one interface.
 
-Every integrator module exposes ``step(vector_field, t, y, args, dt) -> y`` for an
-ODE ``dy/dt = vector_field(t, y, args)`` on any pytree ``y``, plus its ``ORDER`` and
-number of force evaluations ``STAGES``. Pick one by name with :func:`get`.
+Every integrator module exposes ``step(vector_field, t, y, args, dt, k1=None) -> y``
+for an ODE ``dy/dt = vector_field(t, y, args)`` on any pytree ``y``, plus its ``ORDER``
+and number of force evaluations ``STAGES``. ``k1``, if given, is :math:`f(t_n, y_n)`
+evaluated by the caller (the step shares the slot geometry of the kinetics with it).
+Pick one by name with :func:`get`.
 """
 
 from types import ModuleType

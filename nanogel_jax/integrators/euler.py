@@ -9,7 +9,11 @@ ORDER = 1
 STAGES = 1
 
 
-def step(vector_field, t, y, args, dt):
-    """One explicit Euler step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree)."""
-    k1 = vector_field(t, y, args)
+def step(vector_field, t, y, args, dt, k1=None):
+    """One explicit Euler step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
+
+    ``k1``: :math:`f(t_n, y_n)` if the caller has evaluated it already.
+    """
+    if k1 is None:
+        k1 = vector_field(t, y, args)
     return jax.tree_util.tree_map(lambda y_, k: y_ + dt * k, y, k1)

@@ -11,9 +11,13 @@ ORDER = 2
 STAGES = 2
 
 
-def step(vector_field, t, y, args, dt):
-    """One Heun step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree)."""
+def step(vector_field, t, y, args, dt, k1=None):
+    """One Heun step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
+
+    ``k1``: :math:`f(t_n, y_n)` if the caller has evaluated it already.
+    """
     tm = jax.tree_util.tree_map
-    k1 = vector_field(t, y, args)
+    if k1 is None:
+        k1 = vector_field(t, y, args)
     k2 = vector_field(t + dt, tm(lambda y_, k: y_ + dt * k, y, k1), args)
     return tm(lambda y_, a, b: y_ + 0.5 * dt * (a + b), y, k1, k2)

@@ -14,11 +14,15 @@ ORDER = 4
 STAGES = 4
 
 
-def step(vector_field, t, y, args, dt):
-    """One RK4 step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree)."""
+def step(vector_field, t, y, args, dt, k1=None):
+    """One RK4 step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
+
+    ``k1``: :math:`f(t_n, y_n)` if the caller has evaluated it already.
+    """
     tm = jax.tree_util.tree_map
     half = 0.5 * dt
-    k1 = vector_field(t, y, args)
+    if k1 is None:
+        k1 = vector_field(t, y, args)
     k2 = vector_field(t + half, tm(lambda y_, k: y_ + half * k, y, k1), args)
     k3 = vector_field(t + half, tm(lambda y_, k: y_ + half * k, y, k2), args)
     k4 = vector_field(t + dt, tm(lambda y_, k: y_ + dt * k, y, k3), args)

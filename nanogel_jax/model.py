@@ -55,7 +55,8 @@ class Model:
             ``-2V`` in :math:`\\Delta/\\tau`, V in :math:`d/\\tau`).
         refresh_every: steps between candidate refreshes.
         skin: candidates are kept up to :math:`r_c + \\text{skin}`.
-        slot_capacity: bond slots (default: 1.25 x the initial pairs, rounded up to 64).
+        slot_capacity: bond slots (default: 1.5 x the initial pairs, rounded up to 64;
+            preparation of a 12x15 sample needs about 1.3 x).
         incident_capacity: slots per perimeter node.
         rng: ``"hash"`` (default, counter-based, fused) or ``"threefry"`` (jax.random).
     """
@@ -97,7 +98,7 @@ class Model:
                              f"{self.incident_capacity!r}")
         if self.slot_capacity is None:
             n = len(self.topology.candidate_pairs(self.r_keep))
-            object.__setattr__(self, "slot_capacity", max(64, 64 * math.ceil(1.25 * n / 64)))
+            object.__setattr__(self, "slot_capacity", max(64, 64 * math.ceil(1.5 * n / 64)))
 
     def replace(self, **changes) -> Model:
         return dataclasses.replace(self, **changes)

@@ -38,8 +38,9 @@ def test_excluded_volume_is_a_static_mask_not_a_traced_branch():
 def test_reform_off_compiles_no_candidate_refresh_and_free_compiles_no_clamp():
     with_reform, _ = _primitives(ng.make_model(2, 3, loading="velocity"))
     without, _ = _primitives(ng.make_model(2, 3, loading="velocity", reform=False))
-    assert "cond" in with_reform and "cond" not in without
-    assert "sort" not in without
+    # the candidate refresh (its incident-list sort, the neighbour-list update) is
+    # compiled only where bonds may form
+    assert "sort" in with_reform and "sort" not in without
     frozen, _ = _primitives(ng.make_model(2, 3, loading="free", kinetics=False))
     assert len(frozen) < len(without)
     assert "cond" not in frozen

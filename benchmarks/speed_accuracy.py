@@ -38,11 +38,26 @@ DTYPES = ("float32", "float64")
 DEFAULT = ("rk4", 0.01, "float32")
 
 
+_PREPARED = {}
+
+
 def prepared(rows, cols, seeds, dtype, speed):
+    """The sample prepared once in float64 (default model), then cast to ``dtype``, so
+    that every configuration starts from the same network and only the dynamics differ.
+    Call inside ``jax.enable_x64(dtype == "float64")``."""
+    key = (rows, cols, tuple(seeds))
     model = ng.make_model(rows, cols, loading="velocity")
-    params = ng.Params(speed=speed).astype(dtype)
-    batch = ng.stack_states([ng.init_state(model, s, dtype) for s in seeds])
-    return model, params, ng.prepare(model, batch, params)
+    if key not in _PREPARED:
+        with jax.enable_x64(True):
+            p64 = ng.Params(speed=speed).astype("float64")
+            batch = ng.stack_states([ng.init_state(model, s, "float64") for s in seeds])
+            _PREPARED[key] = jax.tree_util.tree_map(np.asarray, ng.prepare(model, batch, p64))
+
+    def cast(x):
+        return jnp.asarray(x, dtype) if np.issubdtype(x.dtype, np.floating) else jnp.asarray(x)
+
+    batch = jax.tree_util.tree_map(cast, _PREPARED[key])
+    return model, ng.Params(speed=speed).astype(dtype), batch
 
 
 def cost_per_tau(integrator, dt, dtype, n_steps):
@@ -77,6 +92,31 @@ def stress_curve(integrator, dt, dtype, horizon=25.0, n_records=50):
     return np.asarray(tr.records["stress"], float)
 
 
+def largest_stable_dt(integrator, horizon=40.0, lo=0.01, hi=1.0, iters=10):
+    """Bisection for the largest dt at which the 5x10 deterministic stretch (kinetics
+    off, float64, default stiffness) runs ``horizon`` tau without blowing up and with
+    positions within 0.5 Delta of RK4 at dt = 1e-3 (a bounded oscillation is unstable
+    too, not only an overflow)."""
+    with jax.enable_x64(True):
+        model, params, batch = prepared(5, 10, [0], "float64", 2e-3)
+        st = jax.tree_util.tree_map(lambda x: x[0], batch)
+        m = model.replace(kinetics=False)
+        ref, _ = ng.run(m, st, params.replace(dt=1e-3), int(horizon / 1e-3))
+
+        def stable(dt):
+            try:
+                out, _ = ng.run(m.replace(integrator=integrator), st, params.replace(dt=dt),
+                                max(1, int(round(horizon / dt))))
+            except ng.NonFiniteError:
+                return False
+            return float(np.max(np.abs(np.asarray(out.positions - ref.positions)))) < 0.5
+
+        for _ in range(iters):  # geometric bisection between a stable lo and unstable hi
+            mid = float(np.sqrt(lo * hi))
+            lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo, hi
+
+
 def fracture_strains(integrator, dt, dtype, seeds, speed):
     with jax.enable_x64(dtype == "float64"):
         model, params, batch = prepared(5, 10, seeds, dtype, speed)
@@ -95,7 +135,21 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--ensemble", type=int, default=16)
+    ap.add_argument("--stability-only", action="store_true",
+                    help="only the largest stable dt per integrator, merged into the JSON")
     args = ap.parse_args()
+    if args.stability_only:
+        path = os.path.join(OUT, "speed_accuracy.json")
+        with open(path) as f:
+            data = json.load(f)
+        data["largest_stable_dt"] = {}
+        for integ in INTEGRATORS:
+            lo, hi = largest_stable_dt(integ)
+            data["largest_stable_dt"][integ] = {"stable": lo, "unstable": hi}
+            print(f"{integ}: largest stable dt in [{lo:.4f}, {hi:.4f})", flush=True)
+        with open(path, "w") as f:
+            json.dump(data, f, indent=2)
+        return
     n_cost = 200 if args.quick else 1000
     speed_b = 1e-2
     seeds = list(range(args.ensemble))

@@ -66,9 +66,10 @@ def prepared(rows, cols, seeds, settle=2000):
     params = ng.Params(speed=SPEED)
     states = [ng.init_state(model, s) for s in seeds]
     batch = ng.prepare(model, ng.stack_states(states), params)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        batch, _ = ng.run(model, batch, params, settle)
+    if settle:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            batch, _ = ng.run(model, batch, params, settle)
     return model, params, batch
 
 

@@ -217,15 +217,20 @@ def kinetics_step(
     breaks = connected & (event | (r >= params.r_cut))
     proposed = bonds.occupied & ~connected & (r < params.r_cut) & event if reform else None
 
-    def update(weight_bonded):
+    def outcome(stays):
+        stays = materialise(stays)
+        return stays.astype(bonds.weight.dtype), bonds.bonded | stays
+
+    def update(_):
         stays = connected & ~breaks
         if reform:
             stays = stays | accept_formations(proposed, connected, bonds, inter_valence)
-        stays = materialise(stays)
-        return stays.astype(bonds.weight.dtype), weight_bonded[1] | stays
+        return outcome(stays)
 
-    # Events are rare: most steps skip the valence logic and the table update entirely
-    # (a real branch for one realisation; under vmap both sides run and are selected).
+    # Events are rare: most steps skip the valence logic (the same outcome without
+    # events: every connected slot stays). A real branch for one realisation; under
+    # vmap both sides run and are selected.
     changed = jnp.any(breaks | proposed) if reform else jnp.any(breaks)
-    weight, bonded = jax.lax.cond(changed, update, lambda wb: wb, (bonds.weight, bonds.bonded))
-    return bonds.replace(weight=weight, bonded=bonded), jnp.where(finite, 0, NONFINITE_RATES).astype(jnp.int32)
+    weight, bonded = jax.lax.cond(changed, update, lambda _: outcome(connected), None)
+    error = jnp.where(finite, 0, NONFINITE_RATES).astype(jnp.int32)
+    return bonds.replace(weight=weight, bonded=bonded), error

@@ -143,7 +143,8 @@ def test_nodes_pushed_together_repel_and_stay_finite(x64):
     st = state.replace(positions=positions, reference=positions,
                        bonds=broken.replace(weight=broken.weight.astype(jnp.float64)))
     out, _ = ng.run(model, st, params.replace(dt=1e-4), 100)
-    r = np.linalg.norm(np.asarray(out.positions)[uj, kj + 1] - np.asarray(out.positions)[ui, ki + 1])
+    x = np.asarray(out.positions)
+    r = np.linalg.norm(x[uj, kj + 1] - x[ui, ki + 1])
     assert r > 1e-3 and np.all(np.isfinite(np.asarray(out.positions)))
     pos[uj, kj + 1] = pos[ui, ki + 1]  # exactly coincident
     grad = jax.grad(lambda x: model.energy(x, broken, params))(jnp.asarray(pos))

@@ -111,10 +111,15 @@ class Model:
     def neighbor_fn(self):
         return candidates.unit_neighbor_fn(self.topology.r_cut, self.skin)
 
-    @functools.cached_property
-    def neighbours0(self):
-        """Unit neighbour list allocated on the host from the undeformed lattice."""
-        return self.neighbor_fn.allocate(jnp.asarray(self.topology.positions0[:, 0, :]))
+    def neighbours0(self, dtype):
+        """Unit neighbour list allocated on the host from the undeformed lattice, once per
+        dtype (a list built in float32 cannot serve a float64 state)."""
+        cache = self.__dict__.setdefault("_neighbours0", {})
+        key = jnp.dtype(dtype).name
+        if key not in cache:
+            cache[key] = self.neighbor_fn.allocate(
+                jnp.asarray(self.topology.positions0[:, 0, :], dtype))
+        return cache[key]
 
     @functools.cached_property
     def _edge_templates(self):
@@ -198,7 +203,7 @@ def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
         positions=positions,
         reference=positions,
         bonds=bonds,
-        neighbours=model.neighbours0,
+        neighbours=model.neighbours0(dtype),
         notch=jnp.array([-1, -1], jnp.int32),
         step=jnp.array(0, jnp.int32),
         key=jax.random.PRNGKey(int(seed)),

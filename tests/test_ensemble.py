@@ -161,8 +161,6 @@ def test_compaction_drops_finished_members_without_changing_them(scene, monkeypa
 
 @pytest.mark.slow
 def test_float64_serial_vmapped_chunked_agree_over_1000_steps(scene, x64):
-    # a fresh model: one used in float32 keeps a float32 neighbour list (Model.neighbours0)
-    scene = (ng.make_model(3, 5, loading="stress"), scene[1])
     kw = dict(seeds=range(4), observables=("positions", "n_total"), stop=None,
               n_steps=1000, record_every=100)
     runs = [_run(scene, batch_size=b, **kw) for b in (1, 2, 4)]  # serial, chunked, vmapped

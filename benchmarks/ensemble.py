@@ -112,10 +112,17 @@ def profile(B=32, n=50):
                                       .inter_valence, scheme=model.scheme,
                                       reform_law=model.reform_law, reform=model.reform)
 
+    from nanogel_jax import candidates
+
     step = ng.make_step(model)
+
+    def refresh(s):  # forced; in a run it happens only once a node moved > skin/2
+        return candidates.refresh(s.bonds, s.neighbours, s.positions, s.notch,
+                                  params.r_cut + model.skin)
+
     parts = {"forces (one evaluation)": forces, "kinetics": kin,
-             "step without refresh": lambda s: step(s, params, False),
-             "step with candidate refresh": lambda s: step(s, params, True)}
+             "step (trigger checked, no refresh)": lambda s: step(s, params, True),
+             "candidate refresh (forced)": refresh}
     out = {}
     for name, f in parts.items():
         out[name] = {"single_us": per_sample(f, one, 1),

@@ -49,6 +49,21 @@ def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
     )
 
 
+def _stable_order(key, n_keys: int):
+    """``argsort(key, stable=True)`` for integer keys in ``[0, n_keys)``.
+
+    One sort of the packed value ``key * n + position`` (positions break ties in order),
+    unpacked by ``% n``: XLA's CPU sort of one int32 array is ~5x faster than the
+    two-operand stable argsort (benchmarks/NOTES.md). Falls back to argsort where the
+    packed value would not fit in int32.
+    """
+    n = key.shape[0]
+    if n_keys * n >= 2**31:
+        return jnp.argsort(key, stable=True)
+    packed = key.astype(jnp.int32) * n + jnp.arange(n, dtype=jnp.int32)
+    return jnp.sort(packed) % n
+
+
 def incident_lists(i, j, occupied, n_perimeter: int, capacity: int):
     """Per-node incident slot lists from the slot endpoints (jit-able, no Python loops).
 
@@ -64,7 +79,7 @@ def incident_lists(i, j, occupied, n_perimeter: int, capacity: int):
     sign = jnp.concatenate([-jnp.ones(C), jnp.ones(C)])
     valid = jnp.concatenate([occupied, occupied])
     key = jnp.where(valid, ends, n_perimeter)
-    order = jnp.argsort(key, stable=True)
+    order = _stable_order(key, n_perimeter + 1)
     sorted_key = key[order]
     start = jnp.searchsorted(sorted_key, jnp.arange(n_perimeter + 1), side="left")
     rank_sorted = (jnp.arange(2 * C) - start[sorted_key]).astype(jnp.int32)
@@ -204,6 +219,37 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep):
     return new_bonds, neighbours, err.astype(jnp.int32)
 
 
+def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notch, r_keep,
+                     skin: float, allowed, batch_axis: str | None = None, frozen=False):
+    r""":func:`refresh` when a node has moved more than half the skin since the last one.
+
+    The Verlet criterion: a pair outside :math:`r_c + \text{skin}` at the last refresh
+    comes within :math:`r_c` only after one of its nodes moved more than
+    :math:`\text{skin}/2`, so until then the candidate set is complete and the refresh
+    would change nothing a bond can form on. Checked where ``allowed`` (a scalar bool,
+    ``step % refresh_every == 0``); under ``vmap`` with ``batch_axis`` the batch
+    refreshes together when any member has moved (one branch, not a select). A
+    ``frozen`` realisation (stopped or failed) keeps its table.
+
+    Returns ``(bonds, neighbours, refreshed_at, error_bits)``.
+    """
+    d = jax.lax.stop_gradient(positions - refreshed_at)
+    moved = jnp.max(jnp.sum(d * d, axis=-1)) > (0.5 * skin) ** 2
+    if batch_axis is not None:
+        moved = jax.lax.psum(moved.astype(jnp.int32), batch_axis) > 0
+
+    def do_refresh(args):
+        b, n, err = refresh(args[0], args[1], positions, notch, r_keep)
+        new = jax.tree_util.tree_map(lambda o, x: jnp.where(frozen, o, x), args,
+                                     (b, n, positions))
+        return (*new, jnp.where(frozen, 0, err).astype(jnp.int32))
+
+    def keep(args):
+        return (*args, jnp.int32(0))
+
+    return jax.lax.cond(allowed & moved, do_refresh, keep, (bonds, neighbours, refreshed_at))
+
+
 def remove_unit_pair(bonds: BondTable, unit_a, unit_b) -> BondTable:
     """Empty every slot joining units ``unit_a`` and ``unit_b`` (the notch)."""
     ua, ub = bonds.i // N_PERIM, bonds.j // N_PERIM
@@ -220,5 +266,6 @@ __all__ = [
     "incident_lists",
     "table_from_pairs",
     "refresh",
+    "refresh_if_moved",
     "remove_unit_pair",
 ]

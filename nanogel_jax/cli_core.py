@@ -54,8 +54,8 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -
     g.add_argument("--excluded-volume", action="store_true",
                    help="never-bonded pairs closer than r_c repel")
     g.add_argument("--no-reform", action="store_true", help="broken bonds never reform")
-    g.add_argument("--refresh-every", type=int, default=50, help="steps between candidate "
-                   "refreshes")
+    g.add_argument("--refresh-every", type=int, default=1, help="steps between checks of "
+                   "the candidate refresh trigger (a node moved > skin/2)")
     g.add_argument("--skin", type=float, default=0.2, help="candidate skin beyond r_c (Delta)")
     g.add_argument("--x64", action="store_true", help="run in float64")
     g = p.add_argument_group("parameters")

@@ -203,12 +203,16 @@ def kinetics_step(
     scheme: str = "exact",
     reform_law: str = "published",
     reform: bool = True,
+    batch_axis: str | None = None,
 ):
     """One stochastic kinetics step of every slot given pair distances ``r`` and draws ``u``.
 
     A connected bond breaks with ``p_break`` (and always once stretched past ``r_cut``);
     a broken or candidate pair closer than ``r_cut`` forms with ``p_form`` if the valence
     cap allows it at both ends (only when ``reform``). Returns ``(bonds, error_bits)``.
+
+    ``batch_axis``: name of the ``vmap`` axis this runs under, if any; the valence logic
+    is then skipped when no member of the batch has an event (one branch for the batch).
     """
     connected = bonds.connected()
     p = event_probability(r, connected, bonds, params, scheme, reform_law, reform)
@@ -229,8 +233,10 @@ def kinetics_step(
 
     # Events are rare: most steps skip the valence logic (the same outcome without
     # events: every connected slot stays). A real branch for one realisation; under
-    # vmap both sides run and are selected.
+    # vmap a batched predicate would run both sides, so the batch votes as one.
     changed = jnp.any(breaks | proposed) if reform else jnp.any(breaks)
+    if batch_axis is not None:
+        changed = jax.lax.psum(changed.astype(jnp.int32), batch_axis) > 0
     weight, bonded = jax.lax.cond(changed, update, lambda _: outcome(connected), None)
     error = jnp.where(finite, 0, NONFINITE_RATES).astype(jnp.int32)
     return bonds.replace(weight=weight, bonded=bonded), error

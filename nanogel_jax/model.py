@@ -8,7 +8,9 @@ tune live in :class:`~nanogel_jax.params.Params` and are traced.
 
 One step of length :math:`\Delta t` (``make_step``):
 
-1. every ``refresh_every`` steps, refresh the candidate pairs (``candidates.refresh``);
+1. refresh the candidate pairs once a node has moved more than skin/2 since the last
+   refresh (the Verlet criterion, checked every ``refresh_every`` steps;
+   ``candidates.refresh_if_moved``);
 2. Bell kinetics on the positions at the start of the step, with draws
    ``uniform(fold_in(key, step))`` (``kinetics.kinetics_step``);
 3. integrate the overdamped motion :math:`\dot x_i = \mu (F_i + F_i^{ext})` with the
@@ -53,7 +55,9 @@ class Model:
         loading: ``"free"``, ``"stress"`` (edge forces :math:`\\pm\\sigma H_0` shared
             by the edge nodes) or ``"velocity"`` (right edge fixed, left edge moved at
             ``-2V`` in :math:`\\Delta/\\tau`, V in :math:`d/\\tau`).
-        refresh_every: steps between candidate refreshes.
+        refresh_every: steps between checks of the refresh trigger (default 1: every
+            step, which makes the candidate set exact; a refresh runs only when a node
+            has moved more than skin/2 since the last one).
         skin: candidates are kept up to :math:`r_c + \\text{skin}`.
         slot_capacity: bond slots (default: 1.5 x the initial pairs, rounded up to 64;
             preparation of a 12x15 sample needs about 1.3 x).
@@ -69,7 +73,7 @@ class Model:
     reform_law: str = "published"
     excluded_volume: bool = False
     loading: str = "free"
-    refresh_every: int = 50
+    refresh_every: int = 1
     skin: float = 0.2
     slot_capacity: int | None = None
     incident_capacity: int = 8
@@ -204,6 +208,7 @@ def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
         reference=positions,
         bonds=bonds,
         neighbours=model.neighbours0(dtype),
+        refreshed_at=positions,
         notch=jnp.array([-1, -1], jnp.int32),
         step=jnp.array(0, jnp.int32),
         key=jax.random.PRNGKey(int(seed)),
@@ -219,12 +224,14 @@ def stack_states(states: list[NetworkState]) -> NetworkState:
     return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
 
 
-def make_step(model: Model, replay: bool = False):
+def make_step(model: Model, replay: bool = False, batch_axis: str | None = None):
     """Build ``step(state, params, refresh_now[, weight]) -> state`` for one realisation.
 
     ``refresh_now`` is a scalar bool shared by the whole batch (so ``lax.cond`` stays a
     real branch under ``vmap``). With ``replay=True`` the kinetics is replaced by the
-    recorded connected weights ``weight`` of this step (no random draws).
+    recorded connected weights ``weight`` of this step (no random draws). ``batch_axis``
+    names the ``vmap`` axis the step will run under (``None`` for one realisation), so
+    that branches on rare events are taken for the batch as a whole.
     """
     integrator = integrators.get(model.integrator)
     use_kinetics = model.kinetics or replay
@@ -232,18 +239,14 @@ def make_step(model: Model, replay: bool = False):
     inter_valence = model.topology.inter_valence
 
     def step(state: NetworkState, params: Params, refresh_now, weight=None):
-        bonds, neighbours, err = state.bonds, state.neighbours, jnp.int32(0)
+        # A stopped or failed realisation keeps its state (it "freezes").
+        frozen = (state.error != 0) | state.stopped
+        bonds, neighbours, refreshed_at = state.bonds, state.neighbours, state.refreshed_at
+        err = jnp.int32(0)
         if refreshing:
-            def do_refresh(args):
-                b, n = args
-                return candidates.refresh(b, n, state.positions, state.notch, params.r_cut
-                                          + model.skin)
-
-            def no_refresh(args):
-                return args[0], args[1], jnp.int32(0)
-
-            bonds, neighbours, err = jax.lax.cond(refresh_now, do_refresh, no_refresh,
-                                                  (bonds, neighbours))
+            bonds, neighbours, refreshed_at, err = candidates.refresh_if_moved(
+                bonds, neighbours, refreshed_at, state.positions, state.notch,
+                params.r_cut + model.skin, model.skin, refresh_now, batch_axis, frozen)
         geometry = potentials.slot_components(state.positions, bonds)  # shared with k1
         if replay:
             bonds = bonds.replace(weight=weight.astype(bonds.weight.dtype),
@@ -253,7 +256,7 @@ def make_step(model: Model, replay: bool = False):
             u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)
             bonds, kerr = kinetics.kinetics_step(
                 bonds, r, u, params, inter_valence=inter_valence, scheme=model.scheme,
-                reform_law=model.reform_law, reform=model.reform,
+                reform_law=model.reform_law, reform=model.reform, batch_axis=batch_axis,
             )
             err = err | kerr
         t = state.step.astype(state.positions.dtype) * params.dt
@@ -262,12 +265,19 @@ def make_step(model: Model, replay: bool = False):
         positions = integrator.step(model.vector_field, t, state.positions, args, params.dt, k1)
         positions = model.clamp(positions, state.reference, state.step + 1, params)
         err = err | jnp.where(jnp.all(jnp.isfinite(positions)), 0, NONFINITE_POSITIONS)
-        new = state.replace(
-            positions=positions, bonds=bonds, neighbours=neighbours, step=state.step + 1,
-            error=err.astype(jnp.int32),
-            error_step=jnp.where(err != 0, state.step, state.error_step),
+
+        # Only the leaves a step changes are selected (the refresh froze its own).
+        def keep(old, nw):
+            return jnp.where(frozen, old, nw)
+
+        bonds = bonds.replace(weight=keep(state.bonds.weight, bonds.weight),
+                              bonded=keep(state.bonds.bonded, bonds.bonded))
+        return state.replace(
+            positions=keep(state.positions, positions), bonds=bonds, neighbours=neighbours,
+            refreshed_at=refreshed_at, step=keep(state.step, state.step + 1),
+            error=keep(state.error, err.astype(jnp.int32)),
+            error_step=keep(state.error_step, jnp.where(err != 0, state.step,
+                                                        state.error_step)),
         )
-        frozen = (state.error != 0) | state.stopped
-        return jax.tree_util.tree_map(lambda old, nw: jnp.where(frozen, old, nw), state, new)
 
     return step

@@ -42,6 +42,9 @@ from .state import (
     describe_error,
 )
 
+# Name of the realisation axis of a batched run (collectives over it: model.make_step).
+BATCH_AXIS = "realisation"
+
 _TRACES: Counter = Counter()
 
 
@@ -88,7 +91,7 @@ def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, .
                params_axes, is_leaf=lambda x: x is None)))
     if key in cache:
         return cache[key]
-    step = make_step(model, replay=replay)
+    step = make_step(model, replay=replay, batch_axis=BATCH_AXIS if batched else None)
     obs = observables_lib.get(names)
     stop_fn = observables_lib.get((stop,))[stop] if stop else None
     n_records = n_steps // record_every
@@ -113,7 +116,8 @@ def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, .
 
     observe = observe_one
     if batched:
-        block = jax.vmap(block, in_axes=(0, params_axes, None, 0 if replay else None))
+        block = jax.vmap(block, in_axes=(0, params_axes, None, 0 if replay else None),
+                         axis_name=BATCH_AXIS)
         observe = jax.vmap(observe_one, in_axes=(0, params_axes))
 
     def chunk(state, params, start, events):

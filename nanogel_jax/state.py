@@ -98,6 +98,8 @@ class NetworkState:
         bonds: the :class:`BondTable`.
         neighbours: unit neighbour list (jax-md ``NeighborList``) used to refresh
             candidate pairs.
+        refreshed_at: ``(n_units, 7, 2)`` node positions at the last candidate refresh
+            (the displacement trigger of ``candidates.refresh_if_moved``).
         notch: ``(2,)`` int32 units whose bonds are removed and may not reform
             (``-1, -1`` for no notch).
         step: int32 step counter of the current phase; time is ``step * dt``.
@@ -112,6 +114,7 @@ class NetworkState:
     reference: Any
     bonds: BondTable
     neighbours: Any
+    refreshed_at: Any
     notch: Any
     step: Any
     key: Any

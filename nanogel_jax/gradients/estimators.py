@@ -227,15 +227,12 @@ def score_step(model: Model, positions_gradient: bool = True):
     valence = model.topology.inter_valence
 
     def one(state, params, refresh_now, x):
-        bonds, neighbours, err = state.bonds, state.neighbours, jnp.int32(0)
+        bonds, neighbours, refreshed_at = state.bonds, state.neighbours, state.refreshed_at
+        err = jnp.int32(0)
         if refreshing:  # as in model.make_step: refresh, then the kinetics
-            def do_refresh(args):
-                return candidates.refresh(args[0], args[1], state.positions, state.notch,
-                                          params.r_cut + model.skin)
-
-            bonds, neighbours, err = jax.lax.cond(
-                refresh_now, do_refresh, lambda a: (a[0], a[1], jnp.int32(0)),
-                (bonds, neighbours))
+            bonds, neighbours, refreshed_at, err = candidates.refresh_if_moved(
+                bonds, neighbours, refreshed_at, state.positions, state.notch,
+                params.r_cut + model.skin, model.skin, refresh_now)
         _, r = potentials.slot_vectors(state.positions, bonds)
         sg = jax.lax.stop_gradient
         u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)
@@ -244,7 +241,7 @@ def score_step(model: Model, positions_gradient: bool = True):
                                              reform=model.reform)
         lp = event_log_prob(bonds, r if positions_gradient else sg(r), u, params, model.scheme,
                             model.reform_law, model.reform)
-        mid = state.replace(bonds=bonds, neighbours=neighbours)
+        mid = state.replace(bonds=bonds, neighbours=neighbours, refreshed_at=refreshed_at)
         new = step(mid, params, False, sg(drawn.weight))
         bits = (err | kerr).astype(jnp.int32)
         new = new.replace(error=new.error | bits,

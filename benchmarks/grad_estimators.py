@@ -3,7 +3,8 @@ an ensemble mean, the score estimate of the same derivative, and the growth of p
 sensitivities with the horizon. Reported, not asserted. Writes
 ``benchmarks/results/grad_estimators.json``.
 
-    python benchmarks/grad_estimators.py
+    python benchmarks/grad_estimators.py [relaxed_vs_ensemble] [horizon_growth]
+        [horizon_growth_with_events]
 """
 
 from __future__ import annotations
@@ -60,11 +61,48 @@ def horizon_growth(n: int = 20_000, every: int = 1000):
             "events": int(np.sum(traj.events[1:] != traj.events[:-1]))}
 
 
+def horizon_growth_with_events(n: int = 40_000, every: int = 1000, seeds=(0, 1, 2, 3)):
+    """The same along replayed *stretch* runs of prepared 3x5 samples, pulled at
+    V = 5e-3 d/tau past fracture, so that bonds break and reform on the way (float64)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    model = ng.make_model(3, 5, loading="velocity")
+    p = ng.Params(P=0.5, speed=5e-3)
+    rows = []
+    for seed in seeds:
+        state = ng.prepare(model, ng.init_state(model, seed, dtype="float64"), p, notch=False)
+        _, traj = ng.run(model, state, p, n, record_events=True, record_every=every,
+                         observables=("strain", "n_total"))
+        recs, jac = jacobian(model, state, p, wrt=("kappa_inter",), n_steps=n,
+                             record_every=every, observables=("positions",),
+                             events=traj.events)
+        norm = np.sqrt(np.sum(jac["positions"]["kappa_inter"] ** 2, axis=(1, 2, 3)))
+        ev = traj.events
+        changes = np.sum(ev[1:] != ev[:-1], axis=1)
+        per_record = [int(c) for c in np.add.reduceat(changes, np.arange(0, n - 1, every))]
+        rows.append({"seed": seed, "sensitivity_norm": norm.tolist(),
+                     "events_per_record": per_record, "events": int(changes.sum()),
+                     "strain": np.asarray(traj.records["strain"]).tolist(),
+                     "n_total": np.asarray(traj.records["n_total"]).tolist(),
+                     "growth_last_over_first": float(norm[-1] / norm[0]),
+                     "growth_max_over_first": float(norm.max() / norm[0])})
+        r = rows[-1]
+        print(f"seed {seed}: {r['events']} events, growth {r['growth_last_over_first']:.3g} "
+              f"(max {r['growth_max_over_first']:.3g})", flush=True)
+    return {"sample": "3x5 prepared, P = 0.5, stretch at V = 5e-3 d/tau, float64",
+            "steps": list(range(every, n + 1, every)), "runs": rows}
+
+
 if __name__ == "__main__":
-    out = {"relaxed_vs_ensemble": relaxed_vs_ensemble()}
-    print(out, flush=True)
-    out["horizon_growth"] = horizon_growth()
-    print(out["horizon_growth"], flush=True)
+    import sys
+
     path = Path(__file__).parent / "results" / "grad_estimators.json"
+    out = json.loads(path.read_text()) if path.exists() else {}
+    parts = sys.argv[1:] or ["relaxed_vs_ensemble", "horizon_growth",
+                             "horizon_growth_with_events"]
+    for name in parts:  # e.g. python benchmarks/grad_estimators.py horizon_growth_with_events
+        out[name] = globals()[name]()
+        print(name, out[name], flush=True)
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")

@@ -4,7 +4,8 @@ Same physics and defaults as ``nanogel_jax`` (MODEL.md): LSM springs
 :math:`U = \tfrac{\kappa_b}{2}(r^2 + a/r)` for the 12 intra springs of every unit and
 the inter-unit slots (cut-off :math:`r_c`, broken once-bonded pairs repel), Bell
 kinetics with the exact two-state update in log space and the published reform law,
-valence cap, candidate refresh every ``refresh_every`` steps (``scipy.spatial.cKDTree``),
+valence cap, candidate refresh (``scipy.spatial.cKDTree``) once a node has moved more
+than skin/2 since the last one (the Verlet criterion, as in ``nanogel_jax``),
 RK4, velocity loading with clamped edges placed from the step counter. Fully
 vectorised: fancy-index gathers, ``np.bincount`` for the per-node sums, one
 ``Generator.random`` call per step; the (rare) formation proposals are checked against
@@ -45,6 +46,7 @@ class Sim:
     valence: int
     p: dict
     step: int = 0
+    x_refreshed: np.ndarray | None = None  # positions at the last candidate refresh
     rng: np.random.Generator = dataclasses.field(default_factory=lambda: np.random.default_rng(0))
 
 
@@ -173,15 +175,17 @@ def refresh(sim: Sim, skin: float):
     sim.labile = np.where(keep, sim.labile, True)
     sim.occupied[slots] = True
     sim.si[slots], sim.sj[slots] = a[new][:m], b[new][:m]
+    sim.x_refreshed = sim.x.copy()
 
 
-def run(sim: Sim, n_steps: int, kinetics_on: bool = True, refresh_every: int = 50,
-        skin: float = 0.2):
+def run(sim: Sim, n_steps: int, kinetics_on: bool = True, skin: float = 0.2):
     """``n_steps`` RK4 steps (kinetics first, as in ``nanogel_jax.model.make_step``)."""
     dt = sim.p["dt"]
     for _ in range(n_steps):
         if kinetics_on:
-            if sim.step % refresh_every == 0:
+            if sim.x_refreshed is None or np.max(
+                    np.einsum("ij,ij->i", sim.x - sim.x_refreshed, sim.x - sim.x_refreshed)
+            ) > (0.5 * skin) ** 2:
                 refresh(sim, skin)
             kinetics(sim)
         x = sim.x

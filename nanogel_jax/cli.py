@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "nanogel_jax.glsm.cli",
     "nanogel_jax.scenes.cli",
     "nanogel_jax.gradients.cli",
+    "nanogel_jax.reproduce",
 )
 
 

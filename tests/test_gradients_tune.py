@@ -78,3 +78,36 @@ def test_tune_cli_rejects_static_field_and_missing_target(capsys, tmp_path):
     assert "'rows'" in capsys.readouterr().err
     assert main(["tune", "--rows", "2", "--cols", "3", "--out", str(tmp_path / "b")]) == 2
     assert "exactly one of --target" in capsys.readouterr().err
+
+
+def test_yield_fracture_loss_reads_a_known_curve_and_has_the_finite_difference_gradient(x64):
+    """A triangle: stress rises to 1 at strain 0.3, falls to 0 at 0.5, stays 0 to 1."""
+    import jax
+
+    strain = jnp.linspace(0.0, 1.0, 1001)
+    curve = jnp.interp(strain, jnp.array([0.0, 0.3, 0.5, 1.0]), jnp.array([0.0, 1.0, 0.0, 0.0]))
+    # The soft maximum lies within log(K)/beta above the maximum (K = 1001 records), and
+    # the stress falls below 5% of it at strain ~0.49, plus a logistic tail of at most
+    # 0.5 * sigmoid(-0.05 beta) over the unloaded half: the smoothing bounds the misfit.
+    for sharpness in (50.0, 500.0):
+        beta = sharpness  # max |curve| = 1
+        bound = (np.log(1001) / beta) ** 2 + (
+            (0.5 / (1 + np.exp(0.05 * beta)) + 0.002 + 2 / beta) / 0.49) ** 2
+        near = tune.yield_fracture_loss(curve, strain, 1.0, 0.49, sharpness=sharpness)
+        assert float(near) < bound
+    assert bound < 5e-4  # the sharper loss reads the curve to ~1%
+    assert float(tune.yield_fracture_loss(curve, strain, 0.5, 0.49, sharpness=500.0)
+                 ) == pytest.approx(1.0, abs=0.05)
+    assert float(tune.yield_fracture_loss(curve, strain, 1.0, 0.98, sharpness=500.0)
+                 ) == pytest.approx(0.25, abs=0.01)
+    # the gradient with respect to the curve against central differences, on a curve
+    # without ties (a running maximum over tied values has no derivative)
+    curve = jnp.interp(strain, jnp.array([0.0, 0.3, 0.5, 1.0]),
+                       jnp.array([0.0, 1.0, 0.0, -0.1]))
+    target = (0.9, 0.45)
+    f = lambda c: tune.yield_fracture_loss(c, strain, *target)  # noqa: E731
+    g = np.asarray(jax.grad(f)(curve))
+    direction = np.random.default_rng(0).normal(size=curve.shape) * 1e-2
+    h = 1e-5
+    fd = (float(f(curve + h * direction)) - float(f(curve - h * direction))) / (2 * h)
+    assert np.dot(g, direction) == pytest.approx(fd, rel=1e-6)

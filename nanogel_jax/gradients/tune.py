@@ -252,16 +252,22 @@ def yield_fracture_loss(curve, strain, target_yield: float, target_fracture_stra
     r"""Relative squared misfit of a smooth yield stress and fracture strain.
 
     Yield stress :math:`\sigma_y = \frac{1}{\beta}\log\sum_k e^{\beta\sigma_k}` (a soft
-    maximum, :math:`\beta` = ``sharpness`` / max|σ|). Fracture strain, where the stress
+    maximum, :math:`\beta` = ``sharpness`` / :math:`|\sigma_y^*|`, a constant, so the
+    gradient is the derivative of the loss). Fracture strain, where the stress
     drops below ``threshold`` (default 5% of :math:`\sigma_y`) for good:
     :math:`\varepsilon_b = \sum_k \Delta\varepsilon_k\,
     s\bigl(\beta(\max_{k' \ge k}\sigma_{k'} - \sigma_{thr})\bigr)` with the logistic
     :math:`s`. Returns :math:`((\sigma_y - \sigma_y^*)/\sigma_y^*)^2 +
     ((\varepsilon_b - \varepsilon_b^*)/\varepsilon_b^*)^2`.
     """
+    for name, v in (("target_yield", target_yield),
+                    ("target_fracture_strain", target_fracture_strain),
+                    ("sharpness", sharpness)):
+        if not (isinstance(v, (int, float)) and v > 0):
+            raise ValueError(f"{name} must be a number > 0, got {v!r}")
     curve = jnp.asarray(curve)
     strain = jnp.asarray(strain)
-    beta = sharpness / jnp.maximum(jax.lax.stop_gradient(jnp.max(jnp.abs(curve))), 1e-30)
+    beta = sharpness / target_yield
     sigma_y = jax.scipy.special.logsumexp(beta * curve) / beta
     thr = 0.05 * sigma_y if threshold is None else threshold
     ahead = jax.lax.cummax(curve, reverse=True)

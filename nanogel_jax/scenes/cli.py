@@ -19,7 +19,9 @@ from ..cli_core import add_model_options, model_and_params, vars_for_manifest
 
 # Pulling speed V (d/tau) of `nanogel stretch`, chosen from the measured cost (docs/scenes.md).
 DEFAULT_SPEED = 2e-3
-DEFAULT_STRESSES = (0.010, 0.013, 0.016, 0.019, 0.022, 0.025, 0.028, 0.031, 0.034, 0.037)
+# Applied stresses (sigma/kappa) of `nanogel creep` / `weibull`: a probe of the 8x10 sample
+# (P = 0.8, horizon 1e4 steps) broke none of 2 at 0.07 and both at 0.10 (docs/scenes.md).
+DEFAULT_STRESSES = (0.05, 0.06, 0.07, 0.08, 0.09, 0.10, 0.11, 0.12, 0.13, 0.14)
 DEFAULT_RATES = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
 
 
@@ -95,7 +97,9 @@ def _stretch(args) -> int:
     bar = _progress_bar(args, total, "stretch")
     summaries, seeds_of = {}, {}
     for k, P in enumerate(Ps):
-        seeds = [args.seed0 + k * args.seeds + o for o in offsets]
+        # --paired: every P prepares the same realisations (same bonds and notch; the
+        # stable/labile draw is shared too), so P values compare pair by pair.
+        seeds = [args.seed0 + (0 if args.paired else k * args.seeds) + o for o in offsets]
         seeds_of[P] = seeds
         p = params.replace(P=P)
 
@@ -115,7 +119,7 @@ def _stretch(args) -> int:
         bar.close()
     result = {
         "command": "stretch", "versions": io.versions(), "params": params.to_dict(),
-        "P": Ps, "seeds": {f"{P:g}": seeds_of[P] for P in Ps},
+        "P": Ps, "seeds": {f"{P:g}": seeds_of[P] for P in Ps}, "paired": args.paired,
         "stress_normalisation": "x-force of the network on the fixed right-edge nodes "
                                 "(tension positive) / undeformed height H0, units kappa",
         "N_labile_max": "floor(N_perimeter * inter_valence / 2) - N_stable",
@@ -376,6 +380,8 @@ def register(sub) -> None:
                        "P(eps), s(eps)")
     _common(p, sweep=("P",), seeds=8)
     _stretch_options(p)
+    p.add_argument("--paired", action="store_true",
+                   help="the same seeds for every P (paired comparison over realisations)")
     p.set_defaults(func=_stretch, speed=DEFAULT_SPEED)
 
     d = Creep()

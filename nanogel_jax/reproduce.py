@@ -1,0 +1,629 @@
+r"""``nanogel reproduce``: the publication's experiments (MODEL.md s.3-5) with the defaults.
+
+One run folder per experiment under ``--out``; each experiment is an ordinary
+``nanogel`` subcommand (``stretch``, ``weibull``, ``rate-sweep``, ``glsm-*``) run with
+the documented defaults, plus the preparation statistics computed here. Nothing is
+tuned per experiment: the only options passed are the sample, the swept values, the
+realisation counts and the horizons, listed in :func:`experiments`.
+
+Resumable: a finished experiment (its ``result.json`` exists) is skipped, an
+interrupted one is continued with the subcommand's ``--resume`` (its finished parts are
+read back). Each experiment's wall time is written to ``timings.json`` when it ends.
+Finally :func:`write_report` collects every ``result.json`` into ``summary.json``
+(numbers, with realisation counts and uncertainties), ``report.md`` (the tables) and
+``figures/`` (the PNGs), and evaluates the qualitative claims of MODEL.md s.4 that the
+data can check (:func:`claims`).
+
+``--quick`` is the 8x10 variant with fewer realisations (under 10 minutes on a 2-core
+CPU); the full design follows issue 8, reduced where it must be (stated in
+``docs/reproduction.md``): the rate sweep runs on the 8x10 sample to strain 0.3, with
+fewer realisations at the two slowest speeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import io
+
+TIMINGS = "timings.json"
+SUMMARY = "summary.json"
+REPORT = "report.md"
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """One experiment: a ``nanogel`` subcommand with its options (no ``--out``)."""
+
+    name: str
+    what: str
+    argv: tuple[str, ...]
+    resumable: bool = True  # the subcommand takes --resume (the network scenes)
+
+
+def _sample(rows: int, cols: int) -> tuple[str, ...]:
+    return ("--rows", str(rows), "--cols", str(cols))
+
+
+def _many(flag: str, values) -> tuple[str, ...]:
+    return tuple(x for v in values for x in (flag, f"{v:g}"))
+
+
+SIGMA_B_P = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+RATES_FAST = (1e-2, 3e-3, 1e-3)
+RATES_SLOW = (3e-4, 1e-4)
+
+
+def experiments(quick: bool = False) -> list[Experiment]:
+    """The experiments of the full reproduction, or of its ``--quick`` variant."""
+    if quick:
+        s = _sample(8, 10)
+        return [
+            Experiment("preparation", "preparation statistics, 8x10, 8 seeds",
+                       ("preparation", *s, "--seeds", "8", "--P", "0.8", "--P", "1.0")),
+            Experiment("stretch", "stretch 8x10, P = 0.8 and 1.0 paired, 8 seeds",
+                       ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds", "8",
+                        "--paired", "--max-strain", "0.4")),
+            Experiment("weibull", "p_b(sigma) at P = 0.8 and 1.0, 8x10, 4 seeds",
+                       ("weibull", *s, "--P", "0.8", "--P", "1.0", "--seeds", "4",
+                        *_many("--stress", (0.06, 0.075, 0.09, 0.105, 0.12)))),
+            Experiment("rate_sweep", "fracture strain at V = 1e-2, 4e-3 d/tau, 8x10, 2 seeds",
+                       ("rate-sweep", *s, "--P", "0.8", "--P", "1.0", "--seeds", "2",
+                        *_many("--speed", (1e-2, 4e-3)), "--max-strain", "0.4")),
+            *_glsm_experiments(),
+            *_calibration_experiments(),
+        ]
+    s = _sample(12, 15)
+    r = _sample(8, 10)
+    return [
+        Experiment("preparation", "preparation statistics, 12x15, 8 seeds",
+                   ("preparation", *s, "--seeds", "8", "--P", "0.8", "--P", "1.0")),
+        Experiment("stretch", "stretch 12x15, P = 0.8 and 1.0 paired, 8 seeds",
+                   ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds", "8", "--paired")),
+        Experiment("weibull", "p_b(sigma) (10 stresses) and sigma_b(P), 12x15, 8 seeds",
+                   ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8")),
+        Experiment("rate_sweep", "fracture strain, V = 1e-2 .. 1e-3 d/tau, 8x10, 4 seeds",
+                   ("rate-sweep", *r, "--P", "0.8", "--P", "1.0", "--seeds", "4",
+                    *_many("--speed", RATES_FAST), "--max-strain", "0.3")),
+        Experiment("rate_sweep_slow", "fracture strain, V = 3e-4, 1e-4 d/tau, 8x10, 2 seeds",
+                   ("rate-sweep", *r, "--P", "0.8", "--P", "1.0", "--seeds", "2",
+                    "--seed0", "1000", *_many("--speed", RATES_SLOW), "--max-strain", "0.3")),
+        *_glsm_experiments(),
+        *_calibration_experiments(),
+        *_sensitivity_experiments(),
+    ]
+
+
+CALIBRATION_KT = (1.5e-4, 2.0e-4, 2.5e-4, 2.8e-4, 3.1e-4, 3.5e-4, 4.0e-4)
+
+
+def _calibration_experiments() -> list[Experiment]:
+    """Preparation of the 8x10 sample over kT: the lower edge of the usable window."""
+    return [Experiment(f"calibration_kT{kT:g}", f"preparation at kT = {kT:g}, 8x10, 8 seeds",
+                       ("preparation", *_sample(8, 10), "--seeds", "8", "--P", "0.8",
+                        "--kT", f"{kT:g}"))
+            for kT in CALIBRATION_KT]
+
+
+# Open points of MODEL.md, each flipped alone from the defaults (docs/reproduction.md).
+SENSITIVITY = {
+    "default": (),
+    "valence_excludes_intra": ("--valence-excludes-intra",),
+    "pick_order_random": ("--pick-order", "random"),
+    "scheme_published": ("--scheme", "published"),
+    "excluded_volume": ("--excluded-volume",),
+    "kT_2.5e-4": ("--kT", "2.5e-4"),
+    "kT_3.1e-4": ("--kT", "3.1e-4"),
+}
+
+
+def _sensitivity_experiments() -> list[Experiment]:
+    """A short paired stretch of the 5x10 sample for each open-point variant."""
+    return [Experiment(f"sensitivity_{name}", f"stretch 5x10, {name.replace('_', ' ')}, "
+                       "4 paired seeds", ("stretch", *_sample(5, 10), "--P", "0.8", "--P",
+                                          "1.0", "--seeds", "4", "--paired", *flags))
+            for name, flags in SENSITIVITY.items()]
+
+
+def _glsm_experiments() -> list[Experiment]:
+    return [
+        Experiment(f"glsm_{cmd.split('-')[1]}_{mode}", f"gLSM {cmd.split('-')[1]}, {mode}",
+                   (cmd, "--mode", mode), resumable=False)
+        for cmd in ("glsm-creep", "glsm-hexagon", "glsm-relax") for mode in ("shear", "bulk")
+    ]
+
+
+# --- preparation statistics (the one experiment that is not a scene) --------------------
+
+
+def preparation_stats(args) -> int:
+    """``nanogel preparation``: bonds surviving the equilibration, P and s after it."""
+    import jax
+
+    from .cli_core import model_and_params, vars_for_manifest
+    from .model import init_state, stack_states
+    from .observables import get as observable
+    from .scenes.cli import _check_params, _check_seeds, _notch
+    from .scenes.prepare import default_equilibration_steps, prepare
+    from .state import bond_counts
+
+    model, params = model_and_params(args)
+    Ps = list(args.P) if args.P else [params.P]
+    seeds = [args.seed0 + o for o in _check_seeds(args)]
+    _check_params(params, P=Ps)
+    folder = io.open_run_folder(args.out or "runs/preparation", "preparation",
+                                vars_for_manifest(args), resume=args.resume)
+    initial = stack_states([init_state(model, s) for s in seeds])
+    n0 = np.asarray(bond_counts(initial.bonds)["total"])
+    per_P = {}
+    for P in Ps:
+        p = params.replace(P=P)
+        state = prepare(model, initial, p, n_equilibrate=args.n_equilibrate,
+                        notch=_notch(args))
+        counts = {k: np.asarray(v) for k, v in bond_counts(state.bonds).items()}
+        obs = observable(("labile_saturation", "stable_fraction", "fractured"))
+        per_member = {k: np.asarray(jax.vmap(lambda st, f=f: f(model, st, p))(state))
+                      for k, f in obs.items()}
+        sat, frac, apart = (per_member[k] for k in obs)
+        inter_row = _inter_row_bonds(model, state)
+        per_P[f"{P:g}"] = {
+            "initial_bonds": n0, "bonds_after": counts["total"],
+            "surviving_fraction": counts["total"] / n0, "stable": counts["stable"],
+            "labile": counts["labile"], "stable_fraction": frac, "labile_saturation": sat,
+            "disconnected": apart, "inter_row_bonds": inter_row,
+            "inter_row_bonds_initial": _inter_row_bonds(model, initial),
+        }
+    n_eq = (default_equilibration_steps(model) if args.n_equilibrate is None
+            else args.n_equilibrate)
+    result = {"command": "preparation", "versions": io.versions(), "params": params.to_dict(),
+              "sample": f"{model.topology.rows}x{model.topology.cols}", "seeds": seeds,
+              "n_equilibrate": n_eq,
+              "per_P": {P: {k: np.asarray(v).tolist() for k, v in e.items()}
+                        for P, e in per_P.items()}}
+    io.write_json(folder / io.RESULT, result)
+    for P, e in per_P.items():
+        print(f"P = {P}: {np.mean(e['initial_bonds']):.1f} initial bonds, "
+              f"{np.mean(e['surviving_fraction']):.3f} survive {n_eq} steps; P measured "
+              f"{np.mean(e['stable_fraction']):.3f}, saturation "
+              f"{np.mean(e['labile_saturation']):.3f}; inter-row bonds "
+              f"{np.mean(e['inter_row_bonds_initial']):.1f} -> {np.mean(e['inter_row_bonds']):.1f};"
+              f" {int(np.sum(e['disconnected']))}/{len(seeds)} disconnected (no bonded path "
+              "between the edges)")
+    return 0
+
+
+def _inter_row_bonds(model, state) -> np.ndarray:
+    """Connected bonds joining units of different rows, per realisation (rows fall apart
+    into chains when these break)."""
+    from .lattice import N_PERIM
+
+    cols = model.topology.cols
+    row_i = np.asarray(state.bonds.i) // N_PERIM // cols
+    row_j = np.asarray(state.bonds.j) // N_PERIM // cols
+    connected = np.asarray(state.bonds.connected())
+    return np.sum(connected & (row_i != row_j), axis=-1)
+
+
+# --- the runner --------------------------------------------------------------------------
+
+
+def _run_one(exp: Experiment, folder: Path, progress: bool) -> float:
+    """Run (or continue) one experiment into ``folder``; returns its wall time in s."""
+    from . import cli
+
+    argv = [*exp.argv, "--out", str(folder)]
+    if exp.resumable:
+        if not progress:
+            argv.append("--no-progress")
+        if (folder / io.MANIFEST).exists():
+            argv.append("--resume")
+    elif folder.exists():  # the gLSM scenes take seconds: start them again
+        shutil.rmtree(folder)
+    t0 = time.perf_counter()
+    code = cli.main(argv)
+    if code:
+        raise RuntimeError(f"experiment {exp.name} failed (nanogel {' '.join(argv)}: exit {code})")
+    return time.perf_counter() - t0
+
+
+def run_all(out: Path, quick: bool, only: list[str] | None = None, progress: bool = True):
+    """Run every experiment not yet finished in ``out``; then write the report."""
+    exps = experiments(quick)
+    names = [e.name for e in exps]
+    for n in only or []:
+        if n not in names:
+            raise ValueError(f"--only: unknown experiment {n!r}; choose from {names}")
+    out.mkdir(parents=True, exist_ok=True)
+    timings = io.read_json(out / TIMINGS) if (out / TIMINGS).exists() else {}
+    for exp in exps:
+        if only and exp.name not in only:
+            continue
+        folder = out / exp.name
+        if (folder / io.RESULT).exists():
+            print(f"[reproduce] {exp.name}: done ({timings.get(exp.name, {}).get('wall_s', '?')}"
+                  " s), skipped")
+            continue
+        print(f"[reproduce] {exp.name}: {exp.what}", flush=True)
+        resumed = (folder / io.MANIFEST).exists()
+        wall = _run_one(exp, folder, progress)
+        timings[exp.name] = {"what": exp.what, "argv": list(exp.argv),
+                             "wall_s": round(wall, 1), "resumed": resumed}
+        io.write_json(out / TIMINGS, timings)
+    return write_report(out, quick)
+
+
+# --- the report --------------------------------------------------------------------------
+
+
+def _mean_sem(x) -> tuple[float, float, int]:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan, 0
+    sem = float(np.std(x, ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
+    return float(np.mean(x)), sem, int(x.size)
+
+
+def _fmt(m, e=None, digits=4):
+    if m is None or not np.isfinite(m):
+        return "n/a"
+    return f"{m:.{digits}g}" if e is None or not np.isfinite(e) else f"{m:.{digits}g} ± {e:.2g}"
+
+
+def paired_difference(stretch: dict, a: str = "0.8", b: str = "1") -> dict:
+    """Paired fracture-strain difference eps_b(P=a) - eps_b(P=b) over shared seeds.
+
+    Pairs with a member not fractured by the end of the pull are left out (counted).
+    """
+    ea = np.asarray(stretch["per_P"][a]["fracture_strain"], float)
+    eb = np.asarray(stretch["per_P"][b]["fracture_strain"], float)
+    ok = np.isfinite(ea) & np.isfinite(eb)
+    d = ea[ok] - eb[ok]
+    mean, sem, n = _mean_sem(d)
+    return {"mean": mean, "sem": sem, "n_pairs": n, "n_left_out": int((~ok).sum()),
+            "z": mean / sem if sem and np.isfinite(sem) and sem > 0 else math.nan}
+
+
+def claims(results: dict) -> list[dict]:
+    """The qualitative claims of MODEL.md s.4 the data can check, each with its numbers.
+
+    ``results``: experiment name -> its ``result.json``; ``"stretch_members"``: P -> the
+    per-realisation stretch records (the run folder's parts).
+
+    Every entry: ``claim``, ``measured`` (text), ``holds`` (True / False / None when the
+    experiment is missing) and ``criterion``.
+    """
+    out = []
+    st = results.get("stretch")
+    if st is not None and st.get("paired"):
+        d = paired_difference(st)
+        out.append({
+            "claim": "the dual-crosslinked sample (P = 0.8) fractures at a larger strain than "
+                     "the all-stable one (P = 1)",
+            "criterion": "paired difference eps_b(0.8) - eps_b(1) > 3 standard errors",
+            "measured": f"{_fmt(d['mean'])} ± {_fmt(d['sem'], digits=2)} (sem, "
+                        f"{d['n_pairs']} pairs, {d['n_left_out']} left out: not fractured)",
+            "holds": bool(np.isfinite(d["z"]) and d["z"] > 3)})
+        members = results.get("stretch_members", {}).get("0.8")
+        if members is not None:
+            out.append(_stable_fraction_falls(members))
+        out.append(_coincide_below_yield(st))
+    wb = results.get("weibull")
+    if wb is not None and "sigma_b_of_P" in wb and len(wb["P"]) > 2:
+        sb = np.asarray(wb["sigma_b_of_P"]["sigma_b"], float)
+        Ps = np.asarray(wb["P"], float)
+        k = int(np.nanargmax(sb)) if np.isfinite(sb).any() else -1
+        out.append({
+            "claim": "sigma_b(P) has a maximum at an intermediate P below 1",
+            "criterion": "the largest maximum-likelihood sigma_b is at neither end of the P "
+                         "list",
+            "measured": ", ".join(f"P {P:g}: {_fmt(s)}" for P, s in zip(Ps, sb)),
+            "holds": bool(0 < k < len(Ps) - 1) if k >= 0 else None})
+    return out
+
+
+def _stable_fraction_falls(members: dict) -> dict:
+    """Per realisation: P at the start of the pull minus P at its fracture strain."""
+    strain = np.asarray(members["strain"], float)
+    P = np.asarray(members["stable_fraction"], float)
+    eps_b = np.asarray(members["fracture_strain"], float)
+    drops = []
+    for b in range(P.shape[0]):
+        i = (int(min(np.searchsorted(strain[b], eps_b[b]), P.shape[1] - 1))
+             if np.isfinite(eps_b[b]) else P.shape[1] - 1)
+        drops.append(P[b, 0] - P[b, i])
+    mean, sem, n = _mean_sem(drops)
+    return {"claim": "P(eps) falls during the stretch (P = 0.8)",
+            "criterion": "per realisation, P at its fracture strain (or the end) below P "
+                         "at the start: mean drop > 3 sem",
+            "measured": f"drop {mean:.4f} ± {sem:.2g} (sem, {n} realisations; P at the start "
+                        f"{np.mean(P[:, 0]):.4f})",
+            "holds": bool(np.isfinite(sem) and mean > 3 * sem)}
+
+
+def _coincide_below_yield(st: dict) -> dict:
+    """Stress of P = 0.8 and P = 1 below yield: equal within the spread (3 sem)."""
+    a, b = st["per_P"]["0.8"], st["per_P"]["1"]
+    n = min(len(a["fracture_strain"]), len(b["fracture_strain"]))
+    sa, sb = np.asarray(a["stress_mean"], float), np.asarray(b["stress_mean"], float)
+    m = min(len(sa), len(sb))
+    # yield: the strain of the smaller of the two peak mean stresses
+    i_yield = min(int(np.argmax(sa[:m])), int(np.argmax(sb[:m])))
+    below = slice(1, max(2, i_yield // 2))  # the first half of the rise
+    diff = np.abs(sa[below] - sb[below])
+    se = np.hypot(np.asarray(a["stress_std"], float)[below],
+                  np.asarray(b["stress_std"], float)[below]) / math.sqrt(n)
+    worst = float(np.max(diff / np.where(se > 0, se, np.inf))) if diff.size else math.nan
+    return {"claim": "below yield the P = 0.8 and P = 1 stress-strain curves coincide",
+            "criterion": "|mean stress difference| < 3 sem at every record of the first half "
+                         "of the rise to the lower peak",
+            "measured": f"largest |difference| / sem = {worst:.2f} over {diff.size} records "
+                        f"(strain up to {np.asarray(a['strain'])[below.stop - 1]:.3f})",
+            "holds": bool(np.isfinite(worst) and worst < 3)}
+
+
+def load_results(out: Path) -> dict:
+    """Every finished ``result.json``, and the per-realisation records of the stretch."""
+    results = {}
+    for folder in sorted(p for p in out.iterdir() if p.is_dir()):
+        if (folder / io.RESULT).exists():
+            results[folder.name] = io.read_json(folder / io.RESULT)
+    if "stretch" in results:
+        results["stretch_members"] = {
+            f"{P:g}": io.load_part(out / "stretch", f"P{P:g}") for P in results["stretch"]["P"]}
+    return results
+
+
+def write_report(out: Path, quick: bool) -> dict:
+    """``summary.json``, ``report.md`` and ``figures/`` from the finished experiments."""
+    results = load_results(out)
+    timings = io.read_json(out / TIMINGS) if (out / TIMINGS).exists() else {}
+    figures = out / "figures"
+    figures.mkdir(exist_ok=True)
+    for name in results:
+        for png in sorted((out / name).glob("*.png")):
+            shutil.copyfile(png, figures / f"{name}_{png.name}")
+    summary = {"variant": "quick" if quick else "full", "versions": io.versions(),
+               "experiments": {e.name: {"what": e.what, "finished": e.name in results,
+                                        "wall_s": timings.get(e.name, {}).get("wall_s")}
+                               for e in experiments(quick)},
+               "claims": claims(results), "tables": _tables(results)}
+    io.write_json(out / SUMMARY, summary)
+    (out / REPORT).write_text(_markdown(summary))
+    print(f"[reproduce] wrote {out / REPORT}, {out / SUMMARY}, {figures}/")
+    return summary
+
+
+def _tables(results: dict) -> dict:
+    t = {}
+    prep = results.get("preparation")
+    if prep:
+        t["preparation"] = {
+            P: {k: _mean_sd(e[k]) for k in ("initial_bonds", "bonds_after",
+                                              "surviving_fraction", "stable_fraction",
+                                              "labile_saturation", "disconnected",
+                                              "inter_row_bonds_initial", "inter_row_bonds")}
+            for P, e in prep["per_P"].items()}
+        t["preparation_info"] = {"sample": prep["sample"], "n": len(prep["seeds"]),
+                                 "n_equilibrate": prep["n_equilibrate"]}
+    st = results.get("stretch")
+    if st:
+        t["stretch"] = {P: {"fracture_strain": _mean_sem(e["fracture_strain"]),
+                            "n": len(e["fracture_strain"]),
+                            "peak_stress": _mean_sem(e["peak_stress"]),
+                            "drag_at_peak": _mean_sem(e["drag_at_peak"])}
+                        for P, e in st["per_P"].items()}
+        t["stretch_info"] = {"speed": st["speed"], "paired": st.get("paired", False),
+                             "stress_normalisation": st["stress_normalisation"]}
+        if st.get("paired"):
+            t["stretch_paired_difference"] = paired_difference(st)
+    wb = results.get("weibull")
+    if wb:
+        t["weibull"] = {P: {"sigma": e["sigma"], "n": e["n"], "p_break": e["p_break"],
+                            "least_squares": _fit(e["least_squares"]),
+                            "maximum_likelihood": _fit(e["maximum_likelihood"])}
+                        for P, e in wb["per_P"].items()}
+        t["weibull_info"] = {"horizon_steps": wb["horizon_steps"],
+                             "stress_normalisation": wb["stress_normalisation"]}
+    rates = {}
+    for name in ("rate_sweep", "rate_sweep_slow"):
+        rs = results.get(name)
+        if rs:
+            for P, c in rs["per_P"].items():
+                for V, e in zip(rs["rate"], c["fracture_strain"]):
+                    rates.setdefault(P, {})[f"{V:g}"] = {**dict(zip(
+                        ("mean", "sem", "n_fractured"), _mean_sem(e))), "n": len(e)}
+    if rates:
+        t["rate_sweep"] = rates
+    cal = {n: r for n, r in results.items() if n.startswith("calibration_kT")}
+    if cal:
+        t["calibration"] = {
+            f"{r['params']['kT']:g}": {k: _mean_sd(e[k]) for k in (
+                "surviving_fraction", "labile_saturation", "disconnected",
+                "inter_row_bonds_initial", "inter_row_bonds")}
+            for r in sorted(cal.values(), key=lambda r: r["params"]["kT"])
+            for e in r["per_P"].values()}
+    sens = {n.removeprefix("sensitivity_"): r for n, r in results.items()
+            if n.startswith("sensitivity_")}
+    if sens:
+        t["sensitivity"] = {
+            n: {P: _mean_sem(e["fracture_strain"]) + (float(np.mean(e["peak_stress"])),)
+                for P, e in r["per_P"].items()} | {"paired_difference": paired_difference(r)}
+            for n, r in sens.items()}
+    glsm = {n: r for n, r in results.items() if n.startswith("glsm_")}
+    if glsm:
+        t["glsm"] = {n: {k: r[k] for k in ("scene", "strain_relaxed", "strain_glassy",
+                                           "relaxed_fraction", "tau_fit_over_tau_R")
+                         if k in r} | ({"final_strain": r["strain"][-1]} if "strain" in r
+                                       else {})
+                     for n, r in glsm.items()}
+    return t
+
+
+def _mean_sd(x) -> list[float]:
+    x = np.asarray(x, float)
+    return [float(np.mean(x)), float(np.std(x, ddof=1)) if x.size > 1 else math.nan]
+
+
+def _fit(f: dict) -> dict:
+    return {k: f.get(k) for k in ("sigma_b", "sigma_b_ci95", "m", "m_ci95", "note")}
+
+
+def _ci(ci) -> str:
+    if not ci or ci[0] is None or not np.all(np.isfinite(np.asarray(ci, float))):
+        return ""
+    return f"[{ci[0]:.3g}, {ci[1]:.3g}]"
+
+
+def _markdown(summary: dict) -> str:
+    t = summary["tables"]
+    lines = [f"# Reproduction report ({summary['variant']})", "",
+             "Generated by `nanogel reproduce"
+             + (" --quick" if summary["variant"] == "quick" else "") + "`; numbers are "
+             "mean ± standard error over realisations unless marked sd.", "",
+             "| experiment | what | finished | wall s |", "|---|---|---|---|"]
+    for name, e in summary["experiments"].items():
+        lines.append(f"| {name} | {e['what']} | {'yes' if e['finished'] else 'no'} | "
+                     f"{e['wall_s'] if e['wall_s'] is not None else ''} |")
+    if "preparation" in t:
+        i = t["preparation_info"]
+        lines += ["", f"## Preparation ({i['sample']}, {i['n']} seeds, {i['n_equilibrate']} "
+                  "equilibration steps; mean ± sd)", "",
+                  "| P | initial bonds | after | surviving fraction | P measured | s | "
+                  "inter-row bonds before -> after | disconnected |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for P, e in t["preparation"].items():
+            lines.append(f"| {P} | " + " | ".join(
+                _fmt(*e[k]) for k in ("initial_bonds", "bonds_after", "surviving_fraction",
+                                      "stable_fraction", "labile_saturation"))
+                + f" | {e['inter_row_bonds_initial'][0]:.1f} -> {e['inter_row_bonds'][0]:.1f}"
+                f" | {_fmt(e['disconnected'][0], digits=2)} |")
+    if "stretch" in t:
+        i = t["stretch_info"]
+        lines += ["", f"## Constant-velocity stretch (V = {i['speed']:g} d/tau"
+                  f"{', paired seeds' if i['paired'] else ''})", "",
+                  f"Stress: {i['stress_normalisation']}.", "",
+                  "| P | fracture strain | fractured | peak stress | drag at peak |",
+                  "|---|---|---|---|---|"]
+        for P, e in t["stretch"].items():
+            fs, pk, dr = e["fracture_strain"], e["peak_stress"], e["drag_at_peak"]
+            lines.append(f"| {P} | {_fmt(fs[0], fs[1])} | {fs[2]}/{e['n']} | "
+                         f"{_fmt(pk[0], pk[1])} | {_fmt(dr[0], dr[1])} |")
+        if "stretch_paired_difference" in t:
+            d = t["stretch_paired_difference"]
+            lines += ["", f"Paired difference eps_b(0.8) - eps_b(1): {_fmt(d['mean'], d['sem'])}"
+                      f" ({d['n_pairs']} pairs, z = {d['z']:.2f})."]
+    if "weibull" in t:
+        i = t["weibull_info"]
+        lines += ["", f"## Constant stress (horizon {i['horizon_steps']} steps)", "",
+                  f"Stress: {i['stress_normalisation']}.", "",
+                  "| P | n per sigma | p_b at sigma | ML sigma_b (95% CI) | ML m (95% CI) | "
+                  "LS sigma_b | LS m |", "|---|---|---|---|---|---|---|"]
+        for P, e in t["weibull"].items():
+            ml, ls = e["maximum_likelihood"], e["least_squares"]
+            pb = ", ".join(f"{s:g}: {p:.2f}" for s, p in zip(e["sigma"], e["p_break"]))
+            lines.append(f"| {P} | {e['n']} | {pb} | {_fmt(ml['sigma_b'])} "
+                         f"{_ci(ml['sigma_b_ci95'])} | {_fmt(ml['m'], digits=3)} "
+                         f"{_ci(ml['m_ci95'])} | {_fmt(ls['sigma_b'])} | "
+                         f"{_fmt(ls['m'], digits=3)} |")
+    if "rate_sweep" in t:
+        speeds = sorted({V for e in t["rate_sweep"].values() for V in e}, key=float)
+        lines += ["", "## Fracture strain versus pulling speed", "",
+                  "| P | " + " | ".join(f"V = {V}" for V in speeds) + " |",
+                  "|---|" + "---|" * len(speeds)]
+        for P, e in t["rate_sweep"].items():
+            cells = [(f"{_fmt(e[V]['mean'], e[V]['sem'])} ({e[V]['n_fractured']}/{e[V]['n']})"
+                      if V in e else "") for V in speeds]
+            lines.append(f"| {P} | " + " | ".join(cells) + " |")
+    if "glsm" in t:
+        lines += ["", "## Viscoelastic particles (gLSM)", "",
+                  "| run | scene | final strain | relaxed limit | relaxed fraction | "
+                  "tau_fit / tau_R |", "|---|---|---|---|---|---|"]
+        for n, e in t["glsm"].items():
+            lines.append(f"| {n} | {e.get('scene', '')} | {_fmt(e.get('final_strain'))} | "
+                         f"{_fmt(e.get('strain_relaxed'))} | {_fmt(e.get('relaxed_fraction'))}"
+                         f" | {_fmt(e.get('tau_fit_over_tau_R'))} |")
+    if "calibration" in t:
+        lines += ["", "## Calibration of kT: preparation of the 8x10 sample (8 seeds, "
+                  "P = 0.8; mean ± sd)", "",
+                  "| kT | surviving fraction | s | inter-row bonds before -> after | "
+                  "disconnected |", "|---|---|---|---|---|"]
+        for kT, e in t["calibration"].items():
+            lines.append(f"| {kT} | {_fmt(*e['surviving_fraction'])} | "
+                         f"{_fmt(*e['labile_saturation'])} | "
+                         f"{e['inter_row_bonds_initial'][0]:.1f} -> "
+                         f"{e['inter_row_bonds'][0]:.1f} | "
+                         f"{_fmt(e['disconnected'][0], digits=2)} |")
+    if "sensitivity" in t:
+        lines += ["", "## Sensitivity to the open points: 5x10 stretch at the default speed, "
+                  "4 paired seeds", "",
+                  "| variant | eps_b P = 0.8 | eps_b P = 1 | paired difference | "
+                  "peak stress 0.8 / 1 |", "|---|---|---|---|---|"]
+        for n, e in t["sensitivity"].items():
+            a, b, d = e["0.8"], e["1"], e["paired_difference"]
+            lines.append(f"| {n} | {_fmt(a[0], a[1])} ({a[2]}) | {_fmt(b[0], b[1])} ({b[2]}) |"
+                         f" {_fmt(d['mean'], d['sem'])} | {_fmt(a[3], digits=3)} / "
+                         f"{_fmt(b[3], digits=3)} |")
+    if summary["claims"]:
+        lines += ["", "## Qualitative claims of MODEL.md s.4", "",
+                  "| claim | criterion | measured | holds |", "|---|---|---|---|"]
+        for c in summary["claims"]:
+            lines.append(f"| {c['claim']} | {c['criterion']} | {c['measured']} | "
+                         f"{ {True: 'yes', False: 'no', None: 'n/a'}[c['holds']]} |")
+    return "\n".join(lines) + "\n"
+
+
+# --- command line ------------------------------------------------------------------------
+
+
+def _reproduce(args) -> int:
+    out = Path(args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce"))
+    summary = run_all(out, args.quick, only=args.only, progress=args.progress)
+    for c in summary["claims"]:
+        print(f"  {'yes' if c['holds'] else 'NO '}  {c['claim']}: {c['measured']}")
+    return 0
+
+
+def register(sub) -> None:
+    from .cli import Formatter
+    from .cli_core import add_model_options
+
+    p = sub.add_parser("reproduce", formatter_class=Formatter,
+                       help="the publication's experiments with the defaults, one run folder "
+                       "each, and a report")
+    p.add_argument("--quick", action="store_true",
+                   help="the 8x10 variant with fewer realisations (< 10 min on 2 cores)")
+    p.add_argument("--out", default=None,
+                   help="folder of the run folders (default runs/reproduce[-quick])")
+    p.add_argument("--only", action="append", default=None,
+                   help="run only this experiment (repeatable); names: " + ", ".join(
+                       e.name for e in experiments()))
+    p.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bars")
+    p.set_defaults(func=_reproduce)
+    p.description = ("Finished experiments are skipped and interrupted ones resumed, so the "
+                     "same command continues a reproduction across sittings.\n\nfull: "
+                     + "; ".join(e.what for e in experiments())
+                     + "\nquick: " + "; ".join(e.what for e in experiments(True)))
+
+    p = sub.add_parser("preparation", formatter_class=Formatter,
+                       help="preparation statistics: bonds surviving equilibration, P, s")
+    add_model_options(p, sweep=("P",))
+    g = p.add_argument_group("realisations and run folder")
+    g.add_argument("--seeds", type=int, default=8, help="realisations (shared by every P)")
+    g.add_argument("--seed0", type=int, default=0, help="first seed")
+    g.add_argument("--n-equilibrate", type=int, default=None,
+                   help="preparation steps (default: 100 for <= 50 units, else 1000)")
+    g.add_argument("--notch", choices=("auto", "on", "off"), default="auto",
+                   help="notch the bottom row (auto: samples of more than 50 units)")
+    g.add_argument("--out", default=None, help="run folder (default runs/preparation)")
+    g.add_argument("--resume", action="store_true", help="reuse the run folder in --out")
+    g.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="(no progress bar to show; accepted for uniformity)")
+    p.set_defaults(func=preparation_stats)

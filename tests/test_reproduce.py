@@ -1,0 +1,129 @@
+"""`nanogel reproduce`: the experiment list, resumption, the report and its claims.
+
+The quick reproduction itself (8x10, several minutes) is the slow test at the end: it
+checks the claims MODEL.md s.4 makes that the quick design can check.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from nanogel_jax import cli, io, reproduce
+
+
+@pytest.mark.parametrize("quick", [False, True])
+def test_every_experiment_is_a_valid_command(quick):
+    parser = cli.build_parser()
+    for exp in reproduce.experiments(quick):
+        args = parser.parse_args([*exp.argv, "--out", "unused"])
+        assert callable(args.func), exp.name
+
+
+def test_unknown_experiment_is_named(tmp_path):
+    with pytest.raises(ValueError, match="--only: unknown experiment 'strech'"):
+        reproduce.run_all(tmp_path, quick=True, only=["strech"])
+
+
+def _stretch_result(eps_08, eps_1, stress_08, stress_1, sd=0.001):
+    n = len(eps_08)
+    strain = np.linspace(0.0, 0.2, len(stress_08))
+
+    def entry(eps, stress):
+        return {"fracture_strain": list(eps), "peak_stress": [max(stress)] * n,
+                "drag_at_peak": [0.0] * n, "strain": strain.tolist(),
+                "stress_mean": list(stress), "stress_std": [sd] * len(stress),
+                "P_of_strain": np.linspace(0.8, 0.7, len(stress)).tolist(),
+                "P_of_strain_std": [0.01] * len(stress)}
+
+    return {"paired": True, "speed": 2e-3, "stress_normalisation": "test",
+            "per_P": {"0.8": entry(eps_08, stress_08), "1": entry(eps_1, stress_1)}}
+
+
+def test_paired_difference_and_claims_from_known_numbers():
+    rise = np.concatenate([np.linspace(0, 0.01, 20), np.linspace(0.01, 0.0, 10)])
+    st = _stretch_result([0.12, 0.13, 0.125, math.nan], [0.10, 0.11, 0.104, 0.09], rise,
+                         rise + 0.0001)
+    d = reproduce.paired_difference(st)
+    diffs = np.array([0.02, 0.02, 0.021])
+    assert d["n_pairs"] == 3 and d["n_left_out"] == 1
+    assert d["mean"] == pytest.approx(diffs.mean())
+    assert d["sem"] == pytest.approx(diffs.std(ddof=1) / math.sqrt(3))
+    strain = np.tile(np.linspace(0.0, 0.2, 30), (4, 1))
+    falling = np.tile(np.linspace(0.8, 0.7, 30), (4, 1)) + np.arange(4)[:, None] * 0.01
+    members = {"strain": strain, "stable_fraction": falling,
+               "fracture_strain": np.array([0.1, 0.12, 0.14, np.nan])}
+    found = reproduce.claims({"stretch": st, "stretch_members": {"0.8": members}})
+    assert [c["holds"] for c in found] == [True, True, True], found
+    # the same curves shifted apart by 10 sem below yield no longer coincide; a flat
+    # P(eps) does not fall
+    flat = dict(members, stable_fraction=np.full((4, 30), 0.8))
+    far = reproduce.claims({"stretch": _stretch_result([0.1] * 4, [0.1] * 4, rise,
+                                                       rise + 0.005),
+                            "stretch_members": {"0.8": flat}})
+    assert [c["holds"] for c in far] == [False, False, False]
+
+
+def test_rerun_skips_finished_experiments_and_the_report_is_written(tmp_path, monkeypatch,
+                                                                    capsys):
+    tiny = [reproduce.Experiment("preparation", "tiny", (
+        "preparation", "--rows", "3", "--cols", "4", "--seeds", "2", "--P", "0.5",
+        "--P", "1.0", "--n-equilibrate", "20"))]
+    monkeypatch.setattr(reproduce, "experiments", lambda quick=False: tiny)
+    summary = reproduce.run_all(tmp_path, quick=True, progress=False)
+    first = io.read_json(tmp_path / "preparation" / io.RESULT)
+    assert summary["experiments"]["preparation"]["finished"]
+    prep = summary["tables"]["preparation"]
+    assert set(prep) == {"0.5", "1"}
+    # P = 1 makes every surviving bond stable; P = 0.5 about half
+    assert prep["1"]["stable_fraction"][0] == pytest.approx(1.0)
+    assert 0.0 < prep["0.5"]["stable_fraction"][0] < 1.0
+    assert 0.0 < prep["1"]["surviving_fraction"][0] <= 1.0
+    assert (tmp_path / reproduce.REPORT).read_text().startswith("# Reproduction report")
+    reproduce.run_all(tmp_path, quick=True, progress=False)
+    assert "preparation: done" in capsys.readouterr().out
+    assert io.read_json(tmp_path / "preparation" / io.RESULT) == first
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """`nanogel reproduce --quick` once for the slow tests below (8x10, 8 paired seeds)."""
+    out = tmp_path_factory.mktemp("reproduce_quick")
+    assert cli.main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def _claim(out, start):
+    found = [c for c in reproduce.claims(reproduce.load_results(out))
+             if c["claim"].startswith(start)]
+    assert len(found) == 1, found
+    return found[0]
+
+
+@pytest.mark.slow
+def test_quick_reproduction_finishes_and_regenerates_the_same_numbers(quick_run, tmp_path):
+    summary = io.read_json(quick_run / reproduce.SUMMARY)
+    assert all(e["finished"] for e in summary["experiments"].values())
+    assert cli.main(["reproduce", "--quick", "--out", str(tmp_path), "--only", "preparation",
+                     "--no-progress"]) == 0
+    assert (io.read_json(tmp_path / "preparation" / io.RESULT)["per_P"]
+            == io.read_json(quick_run / "preparation" / io.RESULT)["per_P"])
+
+
+@pytest.mark.slow
+def test_quick_stable_fraction_falls_and_curves_coincide_below_yield(quick_run):
+    for start in ("P(eps) falls", "below yield"):
+        c = _claim(quick_run, start)
+        assert c["holds"], (c["claim"], c["measured"])
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured (docs/reproduction.md): at the default "
+                   "speed V = 2e-3 d/tau the 8x10 sample is drag-dominated and P = 0.8 does "
+                   "not fracture later than P = 1 (paired difference -0.008 +- 0.009, 8 "
+                   "pairs); strict, so a model change that shows the effect is noticed")
+def test_quick_dual_crosslinked_sample_fractures_later(quick_run):
+    st = io.read_json(quick_run / "stretch" / io.RESULT)
+    d = reproduce.paired_difference(st)
+    assert d["n_pairs"] >= 6, d
+    assert d["mean"] > 3 * d["sem"], d

@@ -6,7 +6,8 @@ Usage: ``python benchmarks/throughput.py [--quick] [--out benchmarks/results/thr
 Every figure is the minimum over repetitions of the wall time of a compiled call after
 its warm-up (the machine is shared; the minimum is the least disturbed run). The
 samples are prepared (default preparation) and pulled at V = 5e-4 d/tau (velocity
-loading, candidate refresh every 50 steps), so the kinetics and the refresh are live.
+loading, candidate refresh whenever a node moved more than skin/2), so the kinetics and
+the refresh are live.
 """
 
 from __future__ import annotations
@@ -77,8 +78,9 @@ def member(batch, k):
     return jax.tree_util.tree_map(lambda x: x[k], batch)
 
 
-def scan_time(model, state, params, body_model=None, every=50, n=500, reps=5):
-    """Seconds per step of ``make_step`` in a ``lax.scan`` (refresh every ``every``)."""
+def scan_time(model, state, params, body_model=None, every=1, n=500, reps=5):
+    """Seconds per step of ``make_step`` in a ``lax.scan`` (refresh trigger checked every
+    ``every`` steps; 1 is the model default)."""
     step = make_step(body_model or model)
     f = jax.jit(lambda s: jax.lax.scan(
         lambda c, _: (step(c, params, c.step % every == 0), None), s, None, length=n)[0])

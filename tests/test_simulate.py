@@ -171,3 +171,35 @@ def test_grow_neighbour_list():
     assert grown.bonds.capacity > state.bonds.capacity
     out, _ = ng.run(model, grown, ng.Params(), 100)
     assert int(out.error) == 0
+
+
+def _missing_pairs_along_a_pull(refresh_every):
+    """Pairs closer than r_c that are not slots of the table, after each of 5 x 2000 steps
+    of a 3x5 pull at V = 0.02 d/tau (strain ~0.3: units slide and meet new neighbours)."""
+    import numpy as np
+
+    import nanogel_jax as ng
+
+    model = ng.make_model(3, 5, loading="velocity", refresh_every=refresh_every)
+    params = ng.Params(P=0.8, speed=0.02)
+    state = ng.prepare(model, ng.init_state(model, 0), params, notch=False)
+    missing = []
+    for _ in range(5):
+        state, _ = ng.run(model, state, params, 2000)
+        pos = np.asarray(state.positions)[:, 1:, :].reshape(-1, 2)
+        near = {tuple(p) for p in model.topology.candidate_pairs(float(params.r_cut), pos)}
+        b = state.bonds
+        occ = np.asarray(b.occupied)
+        table = {tuple(sorted(p)) for p in zip(np.asarray(b.i)[occ].tolist(),
+                                               np.asarray(b.j)[occ].tolist())}
+        missing.append(len(near - table))
+    return missing
+
+
+def test_displacement_triggered_refresh_keeps_every_pair_within_r_cut_in_the_table():
+    """The Verlet criterion: every perimeter pair of different units closer than r_c is a
+    slot of the table (so a bond can form on it), although the table is refreshed only
+    when a node has moved more than skin/2 since the last refresh. Control: with the
+    trigger never checked, pairs that came into range are missing."""
+    assert _missing_pairs_along_a_pull(1) == [0] * 5
+    assert sum(_missing_pairs_along_a_pull(10**6)) > 0

@@ -115,18 +115,21 @@ def profile(B=32, n=50):
     from nanogel_jax import candidates
 
     step = ng.make_step(model)
+    step_b = ng.make_step(model, batch_axis="b")  # as ng.run builds it for a batch
 
     def refresh(s):  # forced; in a run it happens only once a node moved > skin/2
         return candidates.refresh(s.bonds, s.neighbours, s.positions, s.notch,
                                   params.r_cut + model.skin)
 
-    parts = {"forces (one evaluation)": forces, "kinetics": kin,
-             "step (trigger checked, no refresh)": lambda s: step(s, params, True),
-             "candidate refresh (forced)": refresh}
+    parts = {"forces (one evaluation)": (forces, forces), "kinetics": (kin, kin),
+             "step (trigger checked, no refresh)": (lambda s: step(s, params, True),
+                                                    lambda s: step_b(s, params, True)),
+             "candidate refresh (forced)": (refresh, refresh)}
     out = {}
-    for name, f in parts.items():
+    for name, (f, f_b) in parts.items():
         out[name] = {"single_us": per_sample(f, one, 1),
-                     "vmapped_us_per_sample": per_sample(jax.vmap(f), many, B)}
+                     "vmapped_us_per_sample": per_sample(jax.vmap(f_b, axis_name="b"),
+                                                         many, B)}
         print(name, json.dumps(out[name]), flush=True)
     return out
 
@@ -171,9 +174,16 @@ def main(argv=None):
     ap.add_argument("--devices", type=int, default=2, help="host devices of the sharded rows")
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--_sharded", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--profile-only", action="store_true",
+                    help="rerun only the profile and replace it in the existing JSON")
     args = ap.parse_args(argv)
     if args._sharded:
         return _sharded_child(args.batches, args.steps, args.repeats)
+    if args.profile_only:
+        result = json.loads(RESULTS.read_text())
+        result["profile_B32"] = profile()
+        RESULTS.write_text(json.dumps(result, indent=2) + "\n")
+        return None
     rows = batched_throughput(args.batches, args.steps, args.repeats)
     shard_rows = {r["batch"]: r for r in sharded(args.batches, args.steps, args.repeats,
                                                  args.devices)}

@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import simulate
 from ..model import Model
+from ..simulate import BATCH_AXIS
 from ..params import Params, validate
 from ..state import OVERFLOW_BITS, SLOT_OVERFLOW, NetworkState
 from . import estimators
@@ -34,14 +35,15 @@ from .rollout import check_schedule, resolve_observables, rollout
 GROWTH_WARNING = 1e3
 
 
-def _step_fn(model: Model, estimator: str, wrt: tuple[str, ...]):
+def _step_fn(model: Model, estimator: str, wrt: tuple[str, ...], batched: bool):
+    axis = BATCH_AXIS if batched else None  # the realisation axis of the vmaps below
     if estimator == "pathwise":
-        return (estimators.replay_step(model) if model.kinetics
-                else estimators.deterministic_step(model))
+        return (estimators.replay_step(model, axis) if model.kinetics
+                else estimators.deterministic_step(model, axis))
     if estimator == "relaxed":
-        return estimators.relaxed_step(model)
+        return estimators.relaxed_step(model, axis)
     mechanical = any(n not in estimators.KINETIC for n in wrt)
-    return estimators.score_step(model, positions_gradient=mechanical)
+    return estimators.score_step(model, positions_gradient=mechanical, batch_axis=axis)
 
 
 def _inputs(model, state, params, n_steps, estimator, events, record_every, checkpoint_every):
@@ -117,7 +119,8 @@ def _realisation_fn(model, step, n_steps, schedule, obs, start_xs_batched):
         return recs, st.error
 
     if batched:
-        return jax.vmap(realisation, in_axes=(None, 0, None, 0 if has_xs else None, None))
+        return jax.vmap(realisation, in_axes=(None, 0, None, 0 if has_xs else None, None),
+                        axis_name=BATCH_AXIS)
     return realisation
 
 
@@ -160,8 +163,8 @@ def value_and_grad(
            batched, xs is not None)
 
     def build():
-        f = _realisation_fn(model, _step_fn(model, estimator, wrt), n_steps, schedule, obs,
-                            (batched, xs is not None))
+        f = _realisation_fn(model, _step_fn(model, estimator, wrt, batched), n_steps,
+                            schedule, obs, (batched, xs is not None))
 
         def objective(theta, st, params, x, start):
             recs, err = f(theta, st, params, x, start)
@@ -204,8 +207,8 @@ def jacobian(
            xs is not None)
 
     def build():
-        f = _realisation_fn(model, _step_fn(model, estimator, wrt), n_steps, schedule, obs,
-                            (False, xs is not None))
+        f = _realisation_fn(model, _step_fn(model, estimator, wrt, batched), n_steps,
+                            schedule, obs, (False, xs is not None))
         def both(theta, st, params, x, start):
             # one jvp per parameter; vmap over the tangents leaves the primal unbatched
             names = list(theta)
@@ -222,7 +225,8 @@ def jacobian(
             return recs, jac, err[0]
 
         if batched:
-            both = jax.vmap(both, in_axes=(None, 0, None, 0 if xs is not None else None, None))
+            both = jax.vmap(both, in_axes=(None, 0, None, 0 if xs is not None else None, None),
+                            axis_name=BATCH_AXIS)
         return jax.jit(both)
 
     fn = _cached(model, key, build)

@@ -115,11 +115,15 @@ def check_wrt(wrt, estimator: str, model: Model) -> tuple[str, ...]:
     return wrt
 
 
-def deterministic_step(model: Model):
-    """The model's own step (kinetics off: bonds frozen), in the rollout protocol."""
+def deterministic_step(model: Model, batch_axis: str | None = None):
+    """The model's own step (kinetics off: bonds frozen), in the rollout protocol.
+
+    ``batch_axis``: the name of the ``vmap`` axis the step runs under, if any (as in
+    :func:`nanogel_jax.make_step`; so do the other step builders here).
+    """
     if model.kinetics:
         raise ValueError("deterministic_step needs a model with kinetics=False")
-    step = make_step(model)
+    step = make_step(model, batch_axis=batch_axis)
 
     def one(state, params, refresh_now, x):
         return step(state, params, refresh_now), _zero(state)
@@ -127,9 +131,9 @@ def deterministic_step(model: Model):
     return one
 
 
-def replay_step(model: Model):
+def replay_step(model: Model, batch_axis: str | None = None):
     """Replay the recorded connected weights ``x`` (``(C,)`` per step); no draws."""
-    step = make_step(model, replay=True)
+    step = make_step(model, replay=True, batch_axis=batch_axis)
 
     def one(state, params, refresh_now, weight):
         return step(state, params, refresh_now, weight), _zero(state)
@@ -157,12 +161,12 @@ def relaxed_weights(bonds, r, params: Params, scheme: str, reform_law: str, refo
     return jnp.where(bonds.occupied & (r < params.r_cut), new, 0.0)
 
 
-def relaxed_step(model: Model):
+def relaxed_step(model: Model, batch_axis: str | None = None):
     """Mean-field bonds (:func:`relaxed_weights`) then the model's motion; no draws.
 
     Candidates are not refreshed (never-bonded pairs do not form in this estimator).
     """
-    step = make_step(model, replay=True)
+    step = make_step(model, replay=True, batch_axis=batch_axis)
 
     def one(state, params, refresh_now, x):
         _, r = potentials.slot_vectors(state.positions, state.bonds)
@@ -212,7 +216,8 @@ def event_log_prob(bonds, r, u, params: Params, scheme: str, reform_law: str, re
     return jnp.sum(jnp.where(matters, term, 0.0))
 
 
-def score_step(model: Model, positions_gradient: bool = True):
+def score_step(model: Model, positions_gradient: bool = True,
+               batch_axis: str | None = None):
     """The stochastic step (same draws and events as ``ng.run``) that also returns the
     log-probability of its events (:func:`event_log_prob`).
 
@@ -222,7 +227,7 @@ def score_step(model: Model, positions_gradient: bool = True):
     """
     if not model.kinetics:
         raise ValueError("the score-function estimator needs a model with kinetics=True")
-    step = make_step(model, replay=True)
+    step = make_step(model, replay=True, batch_axis=batch_axis)
     refreshing = model.reform
     valence = model.topology.inter_valence
 
@@ -232,7 +237,7 @@ def score_step(model: Model, positions_gradient: bool = True):
         if refreshing:  # as in model.make_step: refresh, then the kinetics
             bonds, neighbours, refreshed_at, err = candidates.refresh_if_moved(
                 bonds, neighbours, refreshed_at, state.positions, state.notch,
-                params.r_cut + model.skin, model.skin, refresh_now)
+                params.r_cut + model.skin, model.skin, refresh_now, batch_axis)
         _, r = potentials.slot_vectors(state.positions, bonds)
         sg = jax.lax.stop_gradient
         u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)

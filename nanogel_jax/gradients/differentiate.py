@@ -31,7 +31,8 @@ from ..state import OVERFLOW_BITS, SLOT_OVERFLOW, NetworkState
 from . import estimators
 from .rollout import check_schedule, resolve_observables, rollout
 
-# Growth of a forward-mode sensitivity over the run past which ``jacobian`` warns.
+# Growth of a forward-mode sensitivity over the run past which ``jacobian`` warns: two
+# orders above every run measured (<= 8.4x without events, <= 4.2x with; docs/gradients.md).
 GROWTH_WARNING = 1e3
 
 

@@ -4,8 +4,9 @@ Which pairs may form a bond (MODEL.md s.2, open point; default): any two perimet
 nodes of different units closer than :math:`r_c` that both have free valence. The
 slot table holds every such pair closer than :math:`r_c + \text{skin}` (so that pairs
 drifting into range between refreshes are already there), every bonded or
-once-bonded pair, and nothing else. It is refreshed every ``refresh_every`` steps
-inside the compiled loop from a jax-md neighbour list of unit centres (allocated
+once-bonded pair, and nothing else. It is refreshed inside the compiled loop once a
+node has moved more than skin/2 since the last refresh (:func:`refresh_if_moved`,
+which keeps the set exact) from a jax-md neighbour list of unit centres (allocated
 once on the host, updated under ``jit``): units whose centres are closer than
 :math:`2 \cdot 1.25\Delta + r_c + \text{skin}` contribute their 36 perimeter pairs.
 

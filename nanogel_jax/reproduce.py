@@ -316,16 +316,42 @@ def claims(results: dict) -> list[dict]:
         out.append(_coincide_below_yield(st))
     wb = results.get("weibull")
     if wb is not None and "sigma_b_of_P" in wb and len(wb["P"]) > 2:
-        sb = np.asarray(wb["sigma_b_of_P"]["sigma_b"], float)
-        Ps = np.asarray(wb["P"], float)
-        k = int(np.nanargmax(sb)) if np.isfinite(sb).any() else -1
-        out.append({
-            "claim": "sigma_b(P) has a maximum at an intermediate P below 1",
-            "criterion": "the largest maximum-likelihood sigma_b is at neither end of the P "
-                         "list",
-            "measured": ", ".join(f"P {P:g}: {_fmt(s)}" for P, s in zip(Ps, sb)),
-            "holds": bool(0 < k < len(Ps) - 1) if k >= 0 else None})
+        out.append(_strength_maximum(wb))
     return out
+
+
+def sigma_b_interval(entry: dict, ml: dict) -> tuple[float, float, float]:
+    """``(estimate, low, high)`` of one P's sigma_b: the maximum-likelihood fit with its 95%
+    interval, or, where the data are a step (none broke at one stress, all at the next),
+    the bracket between those stresses and its middle."""
+    if ml.get("sigma_b") is not None and np.isfinite(ml["sigma_b"]):
+        lo, hi = ml["sigma_b_ci95"]
+        return float(ml["sigma_b"]), float(lo), float(hi)
+    sigma, p = np.asarray(entry["sigma"], float), np.asarray(entry["p_break"], float)
+    none, every = sigma[p == 0], sigma[p == 1]
+    if none.size and every.size and none.max() < every.min():
+        lo, hi = float(none.max()), float(every.min())
+        return 0.5 * (lo + hi), lo, hi
+    return math.nan, math.nan, math.nan
+
+
+def _strength_maximum(wb: dict) -> dict:
+    """Does sigma_b(P) peak at an interior P, clearly above both ends?"""
+    Ps = [f"{P:g}" for P in wb["P"]]
+    iv = [sigma_b_interval(wb["per_P"][P], wb["per_P"][P]["maximum_likelihood"]) for P in Ps]
+    est = np.array([e for e, _, _ in iv])
+    holds = None
+    if np.isfinite(est).all():
+        k = int(np.argmax(est))
+        ends_high = max(iv[0][2], iv[-1][2])
+        holds = bool(0 < k < len(Ps) - 1 and iv[k][1] > ends_high)
+    return {"claim": "sigma_b(P) has a maximum at an intermediate P below 1",
+            "criterion": "the largest sigma_b (maximum likelihood, or the middle of a "
+                         "step's bracket) is at an interior P and its 95% interval lies "
+                         "above both ends'",
+            "measured": ", ".join(f"P {P}: {_fmt(e)} [{_fmt(lo, digits=3)}, "
+                                  f"{_fmt(hi, digits=3)}]" for P, (e, lo, hi) in zip(Ps, iv)),
+            "holds": holds}
 
 
 def _stable_fraction_falls(members: dict) -> dict:

@@ -127,3 +127,26 @@ def test_quick_dual_crosslinked_sample_fractures_later(quick_run):
     d = reproduce.paired_difference(st)
     assert d["n_pairs"] >= 6, d
     assert d["mean"] > 3 * d["sem"], d
+
+
+def test_strength_maximum_reads_fits_and_steps():
+    sigma = [0.07, 0.08, 0.09, 0.10]
+
+    def entry(p, sb, ci):
+        return {"sigma": sigma, "p_break": p,
+                "maximum_likelihood": {"sigma_b": sb, "sigma_b_ci95": ci}}
+
+    step = entry([0, 0, 0, 1], math.nan, [math.nan, math.nan])  # bracket (0.09, 0.10)
+    assert reproduce.sigma_b_interval(step, step["maximum_likelihood"]) == pytest.approx(
+        (0.095, 0.09, 0.10))
+    low = entry([0, 0.5, 1, 1], 0.080, [0.078, 0.082])
+    peak = entry([0, 0, 0, 0.5], 0.110, [0.105, 0.115])
+
+    def claim(per_P):
+        return reproduce.claims({"weibull": {"P": [0.5, 0.8, 1.0], "sigma_b_of_P": {},
+                                             "per_P": per_P}})[0]
+
+    assert claim({"0.5": low, "0.8": peak, "1": step})["holds"] is True
+    assert claim({"0.5": low, "0.8": low, "1": step})["holds"] is False  # largest at P = 1
+    none = entry([0, 0, 0, 0], math.nan, [math.nan, math.nan])
+    assert claim({"0.5": low, "0.8": peak, "1": none})["holds"] is None  # undetermined

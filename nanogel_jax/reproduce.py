@@ -77,7 +77,6 @@ def experiments(quick: bool = False) -> list[Experiment]:
                        ("rate-sweep", *s, "--P", "0.8", "--P", "1.0", "--seeds", "2",
                         *_many("--speed", (1e-2, 4e-3)), "--max-strain", "0.4")),
             *_glsm_experiments(),
-            *_calibration_experiments(),
         ]
     s = _sample(12, 15)
     r = _sample(8, 10)

@@ -131,9 +131,10 @@ def rollout(
         observables: registry names or a ``{name: fn(model, state, params)}`` mapping.
         xs: per-step inputs with leading axis ``n_steps`` (e.g. replayed weights), or None.
         start: global index of the first step (default ``state.step``); step ``g``
-            refreshes candidates when ``g % model.refresh_every == 0``, as in
-            :func:`nanogel_jax.run`. Pass it unbatched under ``vmap`` so that the
-            refresh stays a real branch.
+            checks the candidate refresh trigger when ``g % model.refresh_every == 0``,
+            as in :func:`nanogel_jax.run`. Pass it unbatched under ``vmap``, and build
+            the step with the ``vmap``'s ``batch_axis``, so that the refresh stays a
+            real branch.
         checkpoint_every: ``"auto"`` (segments near sqrt(n_steps)), an int, or None (no
             checkpointing; memory grows with ``n_steps``).
 

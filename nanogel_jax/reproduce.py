@@ -149,7 +149,9 @@ def preparation_stats(args) -> int:
     from .model import init_state, stack_states
     from .observables import get as observable
     from .scenes.cli import _check_params, _check_seeds, _notch
-    from .scenes.prepare import default_equilibration_steps, prepare
+    from . import simulate
+    from .scenes.prepare import (default_equilibration_steps, default_notch,
+                                 finish_preparation, unloaded)
     from .state import bond_counts
 
     model, params = model_and_params(args)
@@ -160,11 +162,18 @@ def preparation_stats(args) -> int:
                                 vars_for_manifest(args), resume=args.resume)
     initial = stack_states([init_state(model, s) for s in seeds])
     n0 = np.asarray(bond_counts(initial.bonds)["total"])
+    inter_row0 = _inter_row_bonds(model, initial)
+    # prepare() split in its two halves: the equilibration does not depend on P (every
+    # bond is labile until the types are drawn), so it runs once for all P.
+    n_eq = (default_equilibration_steps(model) if args.n_equilibrate is None
+            else args.n_equilibrate)
+    notch = default_notch(model) if _notch(args) is None else _notch(args)
+    free = unloaded(model)
+    equilibrated = simulate.run(free, initial, params, n_eq)[0] if n_eq else initial
     per_P = {}
     for P in Ps:
         p = params.replace(P=P)
-        state = prepare(model, initial, p, n_equilibrate=args.n_equilibrate,
-                        notch=_notch(args))
+        state = finish_preparation(free, equilibrated, p, notch)
         counts = {k: np.asarray(v) for k, v in bond_counts(state.bonds).items()}
         obs = observable(("labile_saturation", "stable_fraction", "fractured"))
         per_member = {k: np.asarray(jax.vmap(lambda st, f=f: f(model, st, p))(state))
@@ -176,10 +185,8 @@ def preparation_stats(args) -> int:
             "surviving_fraction": counts["total"] / n0, "stable": counts["stable"],
             "labile": counts["labile"], "stable_fraction": frac, "labile_saturation": sat,
             "disconnected": apart, "inter_row_bonds": inter_row,
-            "inter_row_bonds_initial": _inter_row_bonds(model, initial),
+            "inter_row_bonds_initial": inter_row0,
         }
-    n_eq = (default_equilibration_steps(model) if args.n_equilibrate is None
-            else args.n_equilibrate)
     result = {"command": "preparation", "versions": io.versions(), "params": params.to_dict(),
               "sample": f"{model.topology.rows}x{model.topology.cols}", "seeds": seeds,
               "n_equilibrate": n_eq,

@@ -235,7 +235,8 @@ def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notc
     Returns ``(bonds, neighbours, refreshed_at, error_bits)``.
     """
     d = jax.lax.stop_gradient(positions - refreshed_at)
-    moved = jnp.max(jnp.sum(d * d, axis=-1)) > (0.5 * skin) ** 2
+    # any(), not max(): a batched max-reduce is a separate library kernel on the CPU.
+    moved = jnp.any(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] > (0.5 * skin) ** 2)
     if batch_axis is not None:
         moved = jax.lax.psum(moved.astype(jnp.int32), batch_axis) > 0
 

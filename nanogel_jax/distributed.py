@@ -4,9 +4,10 @@ Two levels, both JAX's own machinery:
 
 * **devices** -- a batch (leading axis ``B``) is laid out over the local devices with
   a one-axis :class:`jax.sharding.Mesh` named ``"batch"`` and
-  ``NamedSharding(mesh, PartitionSpec("batch"))``; ``jit`` then runs each device's
-  ``B / n_devices`` members where they live (members never talk to each other, so the
-  only collective is the driver's "have all members stopped?" reduction);
+  ``NamedSharding(mesh, PartitionSpec("batch"))``; :func:`~nanogel_jax.simulate.run`
+  sees that layout and runs its chunk under :func:`jax.shard_map`, so each device runs
+  its own ``B / n_devices`` members as one vmapped batch, with no collective at all
+  (members never talk to each other);
 * **processes** -- under :func:`jax.distributed.initialize` every process takes the
   contiguous share :math:`[p\,s, (p+1)\,s)`, :math:`s = \lceil N / n_p \rceil`, of the
   ``N`` members, runs it on its own devices, and the results are gathered with
@@ -27,6 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+BATCH_MESH_AXIS = "batch"  # name of the one mesh axis a batch is laid over
+
 
 def n_local_devices() -> int:
     """Devices this process lays a batch over."""
@@ -38,7 +41,8 @@ def batch_sharding() -> NamedSharding | None:
     devices = jax.local_devices()
     if len(devices) == 1:
         return None
-    return NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch"))
+    return NamedSharding(Mesh(np.array(devices), (BATCH_MESH_AXIS,)),
+                         PartitionSpec(BATCH_MESH_AXIS))
 
 
 def shard_batch(tree, sharding: NamedSharding | None):

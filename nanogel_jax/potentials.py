@@ -20,6 +20,7 @@ sums its ``M`` incident slots by a gather. There is no scatter-add anywhere.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from .lattice import N_PERIM
@@ -84,13 +85,49 @@ def intra_forces(positions, params: Params):
     fs = (lsm_force(rs, params.kappa) / rs)[..., None] * spoke
     fr = (lsm_force(rr, params.kappa) / rr)[..., None] * ring
     f_perim = fs + jnp.roll(fr, 1, axis=1) - fr
-    f_centre = -jnp.sum(fs, axis=1, keepdims=True)
+    # Six explicit adds, not a reduction: a batched (vmapped) reduce over this axis is
+    # compiled to a separate library kernel on the CPU, 10 us per sample (NOTES.md 9).
+    f_centre = -sum(fs[:, k : k + 1] for k in range(N_PERIM))
     return jnp.concatenate([f_centre, f_perim], axis=1)
 
 
-def take(values, index):
-    """``values[index]`` for a 1-D array and in-range indices (a fusable 1-D gather)."""
+def _gather(values, index):
     return values.at[index].get(mode="promise_in_bounds")
+
+
+@jax.custom_batching.custom_vmap
+def _take(values, index):
+    return _gather(values, index)
+
+
+@_take.def_vmap
+def _take_batched(axis_size, in_batched, values, index):
+    """A batch of 1-D gathers as one 1-D gather at ``index + b n`` of the flattened values.
+
+    ``vmap``'s own rule turns them into a gather with (batch, element) index pairs, built
+    by a kernel of its own for every index array of every step (NOTES.md 10).
+    """
+    values_batched, index_batched = in_batched
+    if not values_batched:
+        return _take(values, index), index_batched
+    if not index_batched:
+        index = jnp.broadcast_to(index, (axis_size, *index.shape))
+    n = values.shape[1]
+    offset = jnp.arange(axis_size, dtype=index.dtype) * n
+    return _take(values.reshape(-1), index + offset.reshape((-1,) + (1,) * (index.ndim - 1))), True
+
+
+@jax.custom_jvp
+def take(values, index):
+    """``values[index]`` for a 1-D array and in-range indices (a fusable 1-D gather, also
+    under ``vmap``)."""
+    return _take(values, index)
+
+
+@take.defjvp
+def _take_jvp(primals, tangents):
+    values, index = primals
+    return take(values, index), _gather(tangents[0], index)  # linear: transposes to a scatter
 
 
 def perimeter_components(positions):

@@ -28,9 +28,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import candidates
 from . import observables as observables_lib
+from .distributed import BATCH_MESH_AXIS
 from .model import Model, make_step
 from .params import Params, validate
 from .state import (
@@ -83,10 +85,20 @@ def _params_axes(params: Params):
     return jax.tree_util.tree_map(lambda x: 0 if jnp.ndim(x) > 0 else None, params)
 
 
+def batch_mesh(state: NetworkState) -> Mesh | None:
+    """The device mesh a batched state is laid over (``distributed.shard_batch``), if any."""
+    sharding = getattr(state.positions, "sharding", None)
+    if (isinstance(sharding, NamedSharding) and sharding.mesh.size > 1
+            and tuple(sharding.spec)[:1] == (BATCH_MESH_AXIS,)):
+        return sharding.mesh
+    return None
+
+
 def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, ...],
-              record_events: bool, replay: bool, batched: bool, params_axes, stop: str | None):
+              record_events: bool, replay: bool, batched: bool, params_axes, stop: str | None,
+              mesh: Mesh | None = None):
     cache = model.__dict__.setdefault("_chunk_cache", {})
-    key = (n_steps, record_every, names, record_events, replay, batched, stop,
+    key = (n_steps, record_every, names, record_events, replay, batched, stop, mesh,
            jax.tree_util.tree_structure(params_axes), tuple(jax.tree_util.tree_leaves(
                params_axes, is_leaf=lambda x: x is None)))
     if key in cache:
@@ -151,6 +163,16 @@ def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, .
             ev = ev.reshape(ev.shape[:-3] + (n_steps, ev.shape[-1]))
         return state, recs, ev
 
+    if mesh is not None:
+        # Each device runs its own members (vmap inside, no cross-device gathers; the
+        # batch votes of make_step are then per device, as for an unsharded batch of
+        # that device's members).
+        rows = PartitionSpec(BATCH_MESH_AXIS)
+        p_specs = jax.tree_util.tree_map(lambda a: PartitionSpec() if a is None else rows,
+                                         params_axes, is_leaf=lambda x: x is None)
+        chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(rows, p_specs, PartitionSpec(),
+                                                          rows if replay else None),
+                              out_specs=rows, check_vma=False)
     fn = jax.jit(chunk)
     cache[key] = fn
     return fn
@@ -294,7 +316,8 @@ def run(
     start0 = int(np.max(np.asarray(state.step)))
     while done < n_steps:
         n = min(chunk_steps, n_steps - done)
-        fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes, stop)
+        fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes, stop,
+                       batch_mesh(state) if batched else None)
         ev_in = None
         if replay:
             ev_in = jnp.asarray(replay_events[..., done:done + n, :state.bonds.capacity])

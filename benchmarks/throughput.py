@@ -1,7 +1,7 @@
 """Throughput of the default model: RK4 steps/s with kinetics, single and batched,
 against the numpy baseline in the same run; compile times; where time goes; the floor.
 
-Usage: ``python benchmarks/throughput.py [--quick] [--out benchmarks/results/throughput.json]``
+Usage: ``python benchmarks/throughput.py [--quick] [--batches 16 32] [--out ...json]``
 
 Every figure is the minimum over repetitions of the wall time of a compiled call after
 its warm-up (the machine is shared; the minimum is the least disturbed run). The
@@ -167,36 +167,42 @@ def stretch_compile_time(rows, cols):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps and repetitions")
-    ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--batches", type=int, nargs="+", default=[16, 32],
+                    help="batch sizes of the batched rows")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
                                                   "throughput.json"))
     args = ap.parse_args()
     reps = 2 if args.quick else 4
     n_single, n_batch, n_numpy = (300, 100, 20) if args.quick else (2000, 400, 100)
-    B = args.batch
+    batches = sorted(args.batches)
     rows_out = []
     profile = {}
     for rows, cols in ((5, 10), (10, 10), (12, 15)):
-        model, params, batch = prepared(rows, cols, range(B))
+        model, params, batch = prepared(rows, cols, range(batches[-1]))
         single = member(batch, 0)
         t1, compile1 = run_time(model, single, params, n_single, reps)
-        tb, _ = run_time(model, batch, params, n_batch, reps)
+        batched = []
+        for B in batches:
+            tb, _ = run_time(model, jax.tree_util.tree_map(lambda x: x[:B], batch), params,
+                             n_batch, reps)
+            batched.append({"batch": B, "sample_steps_per_s": B * n_batch / tb,
+                            "over_single": (B * n_batch / tb) / (n_single / t1)})
         t_np = numpy_time(model, single, params, n_numpy)
         row = {
             "sample": f"{rows}x{cols}", "nodes": model.topology.n_nodes,
             "slots": int(single.bonds.capacity),
             "bonds": int(np.sum(np.asarray(single.bonds.connected()))),
             "single_steps_per_s": n_single / t1,
-            "batch": B, "batched_sample_steps_per_s": B * n_batch / tb,
+            "batched": batched,
             "numpy_steps_per_s": 1.0 / t_np,
             "speedup_vs_numpy": (n_single / t1) * t_np,
-            "batched_over_single": (B * n_batch / tb) / (n_single / t1),
             "compile_step_s": compile1,  # first call minus a steady call (wall)
             "force_max_abs_diff_numpy": check_baseline(model, single, params),
         }
         rows_out.append(row)
+        per_b = ", ".join(f"{b['sample_steps_per_s']:.0f} (B={b['batch']})" for b in batched)
         print(f"{row['sample']:>6}: jax {row['single_steps_per_s']:8.0f} steps/s, batched "
-              f"{row['batched_sample_steps_per_s']:8.0f} sample-steps/s (B={B}), numpy "
+              f"{per_b} sample-steps/s, numpy "
               f"{row['numpy_steps_per_s']:6.0f} steps/s, ratio {row['speedup_vs_numpy']:.1f}x,"
               f" compile {compile1:.1f} s", flush=True)
         if (rows, cols) == (12, 15):
@@ -229,12 +235,13 @@ def main():
            "steps": {"single": n_single, "batched": n_batch, "numpy": n_numpy},
            "repetitions": reps}
     p = profile
-    print("\n| sample | JAX steps/s | batched sample-steps/s (B=%d) | batched/single | numpy "
-          "steps/s | JAX/numpy | step compile (s) |" % B)
-    print("|---|---|---|---|---|---|---|")
+    head = "".join(f" batched per-sample (B = {B}) | / single |" for B in batches)
+    print(f"\n| sample | JAX steps/s |{head} numpy steps/s | JAX/numpy | step compile (s) |")
+    print("|---" * (5 + 2 * len(batches)) + "|")
     for r in rows_out:
-        print(f"| {r['sample']} | {r['single_steps_per_s']:.0f} | "
-              f"{r['batched_sample_steps_per_s']:.0f} | {r['batched_over_single']:.2f} | "
+        cells = "".join(f" {b['sample_steps_per_s']:.0f} | {b['over_single']:.2f} |"
+                        for b in r["batched"])
+        print(f"| {r['sample']} | {r['single_steps_per_s']:.0f} |{cells} "
               f"{r['numpy_steps_per_s']:.0f} | {r['speedup_vs_numpy']:.1f} | "
               f"{r['compile_step_s']:.1f} |")
     print(f"\nstretch scene (12x15, batched, all observables) trace+compile: "

@@ -25,8 +25,27 @@ class RunFolderError(ValueError):
     """A run folder cannot be used as asked (exists, or belongs to another command)."""
 
 
+def source_commit() -> str | None:
+    """Git commit of the package's source tree (``+dirty`` with local changes), if it is
+    a git checkout; ``None`` otherwise (an installed wheel)."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        def git(*args):
+            return subprocess.run(["git", "-C", str(here), *args], capture_output=True,
+                                  text=True, timeout=10, check=True).stdout.strip()
+
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", str(here))
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return commit + ("+dirty" if dirty else "")
+
+
 def versions() -> dict[str, str]:
-    """Versions of Python and the numerical packages, recorded in every result."""
+    """Versions of Python, the numerical packages and the source commit, recorded in every
+    result (so that a result can be regenerated from the code that produced it)."""
     import jax
     import jaxlib
 
@@ -34,6 +53,7 @@ def versions() -> dict[str, str]:
 
     out = {
         "nanogel_jax": __version__,
+        "source_commit": source_commit(),
         "python": platform.python_version(),
         "jax": jax.__version__,
         "jaxlib": jaxlib.__version__,

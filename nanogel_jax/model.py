@@ -134,7 +134,8 @@ class Model:
         force[left, 0] = -t.height0 / left.sum()
         velocity = np.zeros(t.positions0.shape)
         velocity[left, 0] = -2.0  # Delta/tau per unit of V (V in d/tau, d = 2 Delta)
-        return force, velocity, (left | right)[..., None]
+        clamped = np.nonzero(left | right)  # (unit, node) indices of the clamped nodes
+        return force, velocity[clamped], clamped
 
     def external_force(self, params: Params):
         r"""Edge forces of the stress loading: total :math:`\pm\sigma H_0` per edge, ``(U,7,2)``."""
@@ -155,8 +156,11 @@ class Model:
             f = f + ext.astype(f.dtype)
         v = params.mobility * f
         if self.loading == "velocity":
+            # An indexed set of the few clamped nodes, not a where() over all nodes: the
+            # result is materialised once instead of being recomputed, with a broadcast
+            # template, inside every gather of the next stage (NOTES.md 12).
             _, vel, clamped = self._edge_templates
-            v = jnp.where(clamped, params.speed * jnp.asarray(vel, v.dtype), v)
+            v = v.at[clamped].set(params.speed * jnp.asarray(vel, v.dtype))
         return v
 
     def clamp(self, positions, reference, step, params: Params):
@@ -165,8 +169,8 @@ class Model:
             return positions
         _, vel, clamped = self._edge_templates
         t = step.astype(positions.dtype) * params.dt
-        return jnp.where(clamped, reference + params.speed * t * jnp.asarray(vel, positions.dtype),
-                         positions)
+        return positions.at[clamped].set(
+            reference[clamped] + params.speed * t * jnp.asarray(vel, positions.dtype))
 
     def energy(self, positions, bonds: BondTable, params: Params):
         """Total energy: network plus the potential of the constant edge forces."""

@@ -79,7 +79,12 @@ def test_rerun_skips_finished_experiments_and_the_report_is_written(tmp_path, mo
     assert prep["1"]["stable_fraction"][0] == pytest.approx(1.0)
     assert 0.0 < prep["0.5"]["stable_fraction"][0] < 1.0
     assert 0.0 < prep["1"]["surviving_fraction"][0] <= 1.0
-    assert (tmp_path / reproduce.REPORT).read_text().startswith("# Reproduction report")
+    report = (tmp_path / reproduce.REPORT).read_text()
+    assert report.startswith("# Reproduction report")
+    # the report names the code each result came from (this checkout's commit)
+    commit = io.source_commit()
+    assert summary["experiments"]["preparation"]["source_commit"] == commit
+    assert reproduce._short_commit(commit) in report
     reproduce.run_all(tmp_path, quick=True, progress=False)
     assert "preparation: done" in capsys.readouterr().out
     assert io.read_json(tmp_path / "preparation" / io.RESULT) == first

@@ -95,3 +95,32 @@ def test_float32_forces_close_to_float64(x64):
                                                params.astype(jnp.float32)))
     assert f32.dtype == np.float32
     np.testing.assert_allclose(f32, f64, atol=2e-5 * np.abs(f64).max())
+
+
+def test_batched_take_matches_indexing_and_its_gradient_is_the_scatter_add(x64):
+    """``take`` under ``vmap`` (its own batching rule: one flat gather) gives what row-wise
+    indexing gives, for every combination of batched arguments and nested vmaps, and
+    its reverse-mode gradient is the scatter-add of the cotangent (checked with
+    ``np.add.at``, an independent computation)."""
+    rng = np.random.default_rng(0)
+    values = jnp.asarray(rng.normal(size=(3, 5, 7)))
+    index = jnp.asarray(rng.integers(0, 7, size=(3, 5, 4)), jnp.int32)  # repeats included
+    v, i = np.asarray(values), np.asarray(index)
+    both = jax.vmap(jax.vmap(potentials.take))(values, index)
+    np.testing.assert_array_equal(both, np.take_along_axis(v, i, axis=-1))
+    only_values = jax.vmap(potentials.take, in_axes=(0, None))(values[:, 0], index[0, 0])
+    np.testing.assert_array_equal(only_values, v[:, 0][:, i[0, 0]])
+    only_index = jax.vmap(potentials.take, in_axes=(None, 0))(values[0, 0], index[:, 0])
+    np.testing.assert_array_equal(only_index, v[0, 0][i[:, 0]])
+
+    weights = jnp.asarray(rng.normal(size=index.shape))
+
+    def loss(x):
+        return jnp.sum(weights * jax.vmap(jax.vmap(potentials.take))(x, index))
+
+    expected = np.zeros_like(v)
+    for a in range(3):
+        for b in range(5):
+            np.add.at(expected[a, b], i[a, b], np.asarray(weights)[a, b])
+    np.testing.assert_allclose(jax.grad(loss)(values), expected, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(jax.jacfwd(loss)(values), expected, rtol=0, atol=1e-14)

@@ -285,14 +285,20 @@ def _fmt(m, e=None, digits=4):
 def paired_difference(stretch: dict, a: str = "0.8", b: str = "1") -> dict:
     """Paired fracture-strain difference eps_b(P=a) - eps_b(P=b) over shared seeds.
 
-    Pairs with a member not fractured by the end of the pull are left out (counted).
+    A P = ``a`` member not fractured by the end of the pull counts at the strain it
+    reached, a lower bound of its fracture strain, so the difference stays a lower bound
+    (``n_censored_a``). A pair whose P = ``b`` member did not fracture has no such bound
+    and is left out (``n_left_out``); :func:`claims` then does not call the claim shown.
     """
     ea = np.asarray(stretch["per_P"][a]["fracture_strain"], float)
     eb = np.asarray(stretch["per_P"][b]["fracture_strain"], float)
-    ok = np.isfinite(ea) & np.isfinite(eb)
-    d = ea[ok] - eb[ok]
+    end = float(np.asarray(stretch["per_P"][a]["strain"], float)[-1])
+    censored_a = ~np.isfinite(ea)
+    ok = np.isfinite(eb)
+    d = np.where(censored_a, end, ea)[ok] - eb[ok]
     mean, sem, n = _mean_sem(d)
     return {"mean": mean, "sem": sem, "n_pairs": n, "n_left_out": int((~ok).sum()),
+            "n_censored_a": int((censored_a & ok).sum()), "end_strain": end,
             "z": mean / sem if sem and np.isfinite(sem) and sem > 0 else math.nan}
 
 
@@ -314,8 +320,10 @@ def claims(results: dict) -> list[dict]:
                      "the all-stable one (P = 1)",
             "criterion": "paired difference eps_b(0.8) - eps_b(1) > 3 standard errors",
             "measured": f"{_fmt(d['mean'])} ± {_fmt(d['sem'], digits=2)} (sem, "
-                        f"{d['n_pairs']} pairs, {d['n_left_out']} left out: not fractured)",
-            "holds": bool(np.isfinite(d["z"]) and d["z"] > 3)})
+                        f"{d['n_pairs']} pairs; not fractured by the end: "
+                        f"{d['n_censored_a']} at P = 0.8, counted at the end strain, "
+                        f"{d['n_left_out']} at P = 1, left out)",
+            "holds": bool(np.isfinite(d["z"]) and d["z"] > 3 and d["n_left_out"] == 0)})
         members = results.get("stretch_members", {}).get("0.8")
         if members is not None:
             out.append(_stable_fraction_falls(members))

@@ -42,13 +42,21 @@ def _stretch_result(eps_08, eps_1, stress_08, stress_1, sd=0.001):
 
 def test_paired_difference_and_claims_from_known_numbers():
     rise = np.concatenate([np.linspace(0, 0.01, 20), np.linspace(0.01, 0.0, 10)])
-    st = _stretch_result([0.12, 0.13, 0.125, math.nan], [0.10, 0.11, 0.104, 0.09], rise,
-                         rise + 0.0001)
+    # the last P = 0.8 member did not fracture by the end of the pull (strain 0.2): it
+    # counts at 0.2, a lower bound; a pair whose P = 1 member did not fracture is left out
+    st = _stretch_result([0.12, 0.13, 0.125, math.nan, 0.15], [0.10, 0.11, 0.104, 0.09,
+                                                              math.nan], rise, rise + 0.0001)
     d = reproduce.paired_difference(st)
-    diffs = np.array([0.02, 0.02, 0.021])
-    assert d["n_pairs"] == 3 and d["n_left_out"] == 1
+    diffs = np.array([0.02, 0.02, 0.021, 0.2 - 0.09])
+    assert d["n_pairs"] == 4 and d["n_censored_a"] == 1 and d["n_left_out"] == 1
     assert d["mean"] == pytest.approx(diffs.mean())
-    assert d["sem"] == pytest.approx(diffs.std(ddof=1) / math.sqrt(3))
+    assert d["sem"] == pytest.approx(diffs.std(ddof=1) / math.sqrt(4))
+    # a P = 1 member that never fractured leaves the claim undecided, however large z
+    unbounded = _stretch_result([0.12, 0.13, 0.125, 0.15], [0.10, 0.11, 0.104, math.nan],
+                                rise, rise + 0.0001)
+    assert not reproduce.claims({"stretch": unbounded})[0]["holds"]
+    st = _stretch_result([0.12, 0.13, 0.125, 0.122], [0.10, 0.11, 0.104, 0.09], rise,
+                         rise + 0.0001)
     strain = np.tile(np.linspace(0.0, 0.2, 30), (4, 1))
     falling = np.tile(np.linspace(0.8, 0.7, 30), (4, 1)) + np.arange(4)[:, None] * 0.01
     members = {"strain": strain, "stable_fraction": falling,

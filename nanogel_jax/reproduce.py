@@ -85,6 +85,12 @@ def experiments(quick: bool = False) -> list[Experiment]:
                    ("preparation", *s, "--seeds", "8", "--P", "0.8", "--P", "1.0")),
         Experiment("stretch", "stretch 12x15, P = 0.8 and 1.0 paired, 8 seeds",
                    ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds", "8", "--paired")),
+        # MODEL.md: at V = 2e-3 the drag rivals the failure stress; the trial saw the
+        # healing effect at slower pulls, which 12x15 cannot afford here: 8x10 at 3e-4
+        Experiment("stretch_slow", "stretch 8x10 at V = 3e-4 d/tau, P = 0.8 and 1.0 paired, "
+                   "8 seeds, to strain 0.45",
+                   ("stretch", *r, "--P", "0.8", "--P", "1.0", "--seeds", "8", "--paired",
+                    "--speed", "3e-4", "--max-strain", "0.45")),
         Experiment("weibull", "p_b(sigma) (10 stresses) and sigma_b(P), 12x15, 8 seeds",
                    ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8")),
         Experiment("rate_sweep", "fracture strain, V = 1e-2 .. 1e-3 d/tau, 8x10, 4 seeds",
@@ -258,6 +264,8 @@ def run_all(out: Path, quick: bool, only: list[str] | None = None, progress: boo
         print(f"[reproduce] {exp.name}: {exp.what}", flush=True)
         resumed = (folder / io.MANIFEST).exists()
         wall = _run_one(exp, folder, progress)
+        # read again: another `nanogel reproduce --only ...` may share the folder
+        timings = io.read_json(out / TIMINGS) if (out / TIMINGS).exists() else {}
         timings[exp.name] = {"what": exp.what, "argv": list(exp.argv),
                              "wall_s": round(wall, 1), "resumed": resumed}
         io.write_json(out / TIMINGS, timings)

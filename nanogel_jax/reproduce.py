@@ -58,6 +58,8 @@ def _many(flag: str, values) -> tuple[str, ...]:
 SIGMA_B_P = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 RATES_FAST = (1e-2, 3e-3, 1e-3)
 RATES_SLOW = (3e-4, 1e-4)
+STRETCHES = ("stretch", "stretch_slow")  # the paired stretch experiments
+RATE_SWEEPS = ("rate_sweep", "rate_sweep_slow")
 
 
 def experiments(quick: bool = False) -> list[Experiment]:
@@ -320,22 +322,30 @@ def claims(results: dict) -> list[dict]:
     experiment is missing) and ``criterion``.
     """
     out = []
-    st = results.get("stretch")
-    if st is not None and st.get("paired"):
+    for name in STRETCHES:
+        st = results.get(name)
+        if st is None or not st.get("paired"):
+            continue
         d = paired_difference(st)
+        at = "" if name == "stretch" else f" at V = {st['speed']:g} d/tau"
         out.append({
             "claim": "the dual-crosslinked sample (P = 0.8) fractures at a larger strain than "
-                     "the all-stable one (P = 1)",
+                     f"the all-stable one (P = 1){at}",
+            "experiment": name,
             "criterion": "paired difference eps_b(0.8) - eps_b(1) > 3 standard errors",
             "measured": f"{_fmt(d['mean'])} ± {_fmt(d['sem'], digits=2)} (sem, "
                         f"{d['n_pairs']} pairs; not fractured by the end: "
                         f"{d['n_censored_a']} at P = 0.8, counted at the end strain, "
                         f"{d['n_left_out']} at P = 1, left out)",
             "holds": bool(np.isfinite(d["z"]) and d["z"] > 3 and d["n_left_out"] == 0)})
-        members = results.get("stretch_members", {}).get("0.8")
+        members = results.get(f"{name}_members", {}).get("0.8")
         if members is not None:
-            out.append(_stable_fraction_falls(members))
-        out.append(_coincide_below_yield(st))
+            out.append(_stable_fraction_falls(members) | {"experiment": name})
+        out.append(_coincide_below_yield(st) | {"experiment": name})
+    sweeps = [results[n] for n in RATE_SWEEPS if n in results]
+    if sweeps and len({V for rs in sweeps for V in rs["rate"]}) >= 3:
+        for P in sweeps[0]["per_P"]:
+            out.append(_rate_maximum(sweeps, P))
     wb = results.get("weibull")
     if wb is not None and "sigma_b_of_P" in wb and len(wb["P"]) > 2:
         out.append(_strength_maximum(wb))
@@ -373,6 +383,40 @@ def _strength_maximum(wb: dict) -> dict:
                          "above both ends'",
             "measured": ", ".join(f"P {P}: {_fmt(e)} [{_fmt(lo, digits=3)}, "
                                   f"{_fmt(hi, digits=3)}]" for P, (e, lo, hi) in zip(Ps, iv)),
+            "holds": holds}
+
+
+def _rate_maximum(sweeps: list[dict], P: str) -> dict:
+    """Does eps_b(V) of one P peak at an interior speed, clearly above both ends?
+
+    ``sweeps``: rate-sweep results, each with ``"end_strain"`` (its ``--max-strain``). A
+    realisation not fractured by the end counts there, a lower bound; the slowest speed
+    must then have fractured in full, or its eps_b is only bounded from below.
+    """
+    per_V = {}
+    for rs in sweeps:
+        for V, e in zip(rs["rate"], rs["per_P"][P]["fracture_strain"]):
+            e = np.asarray(e, float)
+            per_V[float(V)] = (np.where(np.isfinite(e), e, rs["end_strain"]),
+                               int((~np.isfinite(e)).sum()))
+    Vs = sorted(per_V)
+    stats = [_mean_sem(per_V[V][0]) for V in Vs]
+    mean = np.array([m for m, _, _ in stats])
+    sem = np.array([e if np.isfinite(e) else 0.0 for _, e, _ in stats])
+    k = int(np.argmax(mean))
+    holds = None
+    if len(Vs) >= 3 and per_V[Vs[0]][1] == 0:
+        above = [(mean[k] - mean[j]) / max(math.hypot(sem[k], sem[j]), 1e-300)
+                 for j in (0, len(Vs) - 1)]
+        holds = bool(0 < k < len(Vs) - 1 and min(above) > 3)
+    return {"claim": f"eps_b(V) has a maximum at an intermediate rate (P = {P})",
+            "criterion": "the largest mean eps_b (not fractured: counted at the end strain) "
+                         "is at an interior speed, > 3 combined sem above both ends; "
+                         "undecided when the slowest speed did not fracture in full",
+            "measured": ", ".join(
+                f"V {V:g}: {_fmt(m, e, digits=3)} ({n}"
+                + (f", {per_V[V][1]} not fractured" if per_V[V][1] else "") + ")"
+                for V, (m, e, n) in zip(Vs, stats)),
             "holds": holds}
 
 
@@ -422,9 +466,14 @@ def load_results(out: Path) -> dict:
     for folder in sorted(p for p in out.iterdir() if p.is_dir()):
         if (folder / io.RESULT).exists():
             results[folder.name] = io.read_json(folder / io.RESULT)
-    if "stretch" in results:
-        results["stretch_members"] = {
-            f"{P:g}": io.load_part(out / "stretch", f"P{P:g}") for P in results["stretch"]["P"]}
+    for name in RATE_SWEEPS:
+        if name in results:
+            results[name]["end_strain"] = io.read_json(out / name / io.MANIFEST)[
+                "options"]["max_strain"]
+    for name in STRETCHES:
+        if name in results:
+            results[f"{name}_members"] = {f"{P:g}": io.load_part(out / name, f"P{P:g}")
+                                          for P in results[name]["P"]}
     return results
 
 
@@ -472,17 +521,21 @@ def _tables(results: dict) -> dict:
             for P, e in prep["per_P"].items()}
         t["preparation_info"] = {"sample": prep["sample"], "n": len(prep["seeds"]),
                                  "n_equilibrate": prep["n_equilibrate"]}
-    st = results.get("stretch")
-    if st:
-        t["stretch"] = {P: {"fracture_strain": _mean_sem(e["fracture_strain"]),
-                            "n": len(e["fracture_strain"]),
-                            "peak_stress": _mean_sem(e["peak_stress"]),
-                            "drag_at_peak": _mean_sem(e["drag_at_peak"])}
-                        for P, e in st["per_P"].items()}
-        t["stretch_info"] = {"speed": st["speed"], "paired": st.get("paired", False),
-                             "stress_normalisation": st["stress_normalisation"]}
+    for name in STRETCHES:
+        st = results.get(name)
+        if not st:
+            continue
+        t[name] = {P: {"fracture_strain": _mean_sem(e["fracture_strain"]),
+                       "n": len(e["fracture_strain"]),
+                       "peak_stress": _mean_sem(e["peak_stress"]),
+                       "drag_at_peak": _mean_sem(e["drag_at_peak"])}
+                   for P, e in st["per_P"].items()}
+        t[f"{name}_info"] = {"speed": st["speed"], "paired": st.get("paired", False),
+                             "stress_normalisation": st["stress_normalisation"],
+                             "end_strain": float(st["per_P"][next(iter(st["per_P"]))]
+                                                 ["strain"][-1])}
         if st.get("paired"):
-            t["stretch_paired_difference"] = paired_difference(st)
+            t[f"{name}_paired_difference"] = paired_difference(st)
     wb = results.get("weibull")
     if wb:
         t["weibull"] = {P: {"sigma": e["sigma"], "n": e["n"], "p_break": e["p_break"],
@@ -492,7 +545,7 @@ def _tables(results: dict) -> dict:
         t["weibull_info"] = {"horizon_steps": wb["horizon_steps"],
                              "stress_normalisation": wb["stress_normalisation"]}
     rates = {}
-    for name in ("rate_sweep", "rate_sweep_slow"):
+    for name in RATE_SWEEPS:
         rs = results.get(name)
         if rs:
             for P, c in rs["per_P"].items():
@@ -570,20 +623,24 @@ def _markdown(summary: dict) -> str:
                                          "stable_fraction", "labile_saturation")),
               f"{e['inter_row_bonds_initial'][0]:.1f} -> {e['inter_row_bonds'][0]:.1f}",
               _fmt(e["disconnected"][0], digits=2)] for P, e in t["preparation"].items()])
-    if "stretch" in t:
-        i = t["stretch_info"]
+    for name in STRETCHES:
+        if name not in t:
+            continue
+        i = t[f"{name}_info"]
         lines += _table(
-            f"Constant-velocity stretch (V = {i['speed']:g} d/tau"
-            f"{', paired seeds' if i['paired'] else ''})",
+            f"Constant-velocity stretch ({name}: V = {i['speed']:g} d/tau"
+            f"{', paired seeds' if i['paired'] else ''}, to strain {i['end_strain']:.3g})",
             ["P", "fracture strain", "fractured", "peak stress", "drag at peak"],
             [[P, _fmt(*e["fracture_strain"][:2]), f"{e['fracture_strain'][2]}/{e['n']}",
               _fmt(*e["peak_stress"][:2]), _fmt(*e["drag_at_peak"][:2])]
-             for P, e in t["stretch"].items()],
-            note=f"Stress: {i['stress_normalisation']}.")
-        if "stretch_paired_difference" in t:
-            d = t["stretch_paired_difference"]
+             for P, e in t[name].items()],
+            note=f"Stress: {i['stress_normalisation']}. Fracture strain: mean over the "
+                 "realisations that fractured.")
+        if f"{name}_paired_difference" in t:
+            d = t[f"{name}_paired_difference"]
             lines += ["", f"Paired difference eps_b(0.8) - eps_b(1): {_fmt(d['mean'], d['sem'])}"
-                      f" ({d['n_pairs']} pairs, z = {d['z']:.2f})."]
+                      f" ({d['n_pairs']} pairs, z = {d['z']:.2f}; P = 0.8 members not "
+                      f"fractured by the end, counted there: {d['n_censored_a']})."]
     if "weibull" in t:
         i = t["weibull_info"]
         rows = []

@@ -72,6 +72,28 @@ def test_paired_difference_and_claims_from_known_numbers():
     assert [c["holds"] for c in far] == [False, False, False]
 
 
+def test_rate_maximum_needs_an_interior_peak_and_a_fractured_slowest_speed():
+    def sweep(rates, eps, end=0.3):
+        return {"rate": rates, "end_strain": end, "per_P": {"0.8": {"fracture_strain": eps}}}
+
+    fast = sweep([1e-2, 1e-3], [[0.05, 0.052, 0.051], [0.20, 0.21, 0.19]])
+    peak = sweep([1e-4], [[0.10, 0.11, 0.12]])
+
+    def claim(*sweeps):
+        found = reproduce.claims(dict(zip(reproduce.RATE_SWEEPS, sweeps)))
+        assert len(found) == 1, found
+        return found[0]
+
+    assert claim(fast, peak)["holds"] is True
+    rising = sweep([1e-4], [[0.25, 0.26, 0.27]])  # largest at the slowest speed
+    assert claim(fast, rising)["holds"] is False
+    # an unfractured realisation counts at the end strain (0.3): the slowest speed is
+    # then only a lower bound, and the claim is undecided
+    censored = sweep([1e-4], [[0.10, 0.11, math.nan]])
+    c = claim(fast, censored)
+    assert c["holds"] is None and "1 not fractured" in c["measured"], c
+
+
 def test_rerun_skips_finished_experiments_and_the_report_is_written(tmp_path, monkeypatch,
                                                                     capsys):
     tiny = [reproduce.Experiment("preparation", "tiny", (

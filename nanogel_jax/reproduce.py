@@ -497,6 +497,11 @@ def write_report(out: Path, quick: bool) -> dict:
     for name in results:
         for png in sorted((out / name).glob("*.png")):
             shutil.copyfile(png, figures / f"{name}_{png.name}")
+    sweeps = [results[n] for n in RATE_SWEEPS if n in results]
+    if len(sweeps) > 1:
+        from .scenes import plots
+
+        plots.save(plots.rate_figure(_rate_curves(sweeps)), figures / "rate_sweeps.png")
     summary = {"variant": "quick" if quick else "full", "versions": io.versions(),
                "experiments": {e.name: {"what": e.what, "finished": e.name in results,
                                         "wall_s": timings.get(e.name, {}).get("wall_s"),
@@ -551,7 +556,8 @@ def _tables(results: dict) -> dict:
             for P, c in rs["per_P"].items():
                 for V, e in zip(rs["rate"], c["fracture_strain"]):
                     rates.setdefault(P, {})[f"{V:g}"] = {**dict(zip(
-                        ("mean", "sem", "n_fractured"), _mean_sem(e))), "n": len(e)}
+                        ("mean", "sem", "n_fractured"), _mean_sem(e))), "n": len(e),
+                        "end_strain": rs.get("end_strain")}
     if rates:
         t["rate_sweep"] = rates
     cal = {n: r for n, r in results.items() if n.startswith("calibration_kT")}
@@ -577,6 +583,29 @@ def _tables(results: dict) -> dict:
                                        else {})
                      for n, r in glsm.items()}
     return t
+
+
+def _rate_curves(sweeps: list[dict]) -> dict[float, dict]:
+    """eps_b(V) over several rate sweeps, per P, in the form of ``plots.rate_figure``."""
+    curves = {}
+    for P in sweeps[0]["per_P"]:
+        rows = sorted((float(V), np.asarray(e, float), rs["end_strain"]) for rs in sweeps
+                      for V, e in zip(rs["rate"], rs["per_P"][P]["fracture_strain"]))
+        ok = [np.isfinite(e) for _, e, _ in rows]
+        curves[float(P)] = {
+            "rate": [V for V, _, _ in rows], "end_strain": [x for _, _, x in rows],
+            "n_fractured": [int(f.sum()) for f in ok],
+            "fracture_strain_mean": [np.mean(e[f]) if f.any() else np.nan
+                                     for (_, e, _), f in zip(rows, ok)],
+            "fracture_strain_std": [np.std(e[f], ddof=1) if f.sum() > 1 else np.nan
+                                    for (_, e, _), f in zip(rows, ok)]}
+    return curves
+
+
+def _rate_cell(e: dict) -> str:
+    if e["n_fractured"] == 0 and e.get("end_strain") is not None:
+        return f"> {e['end_strain']:g} (0/{e['n']})"
+    return f"{_fmt(e['mean'], e['sem'])} ({e['n_fractured']}/{e['n']})"
 
 
 def _mean_sd(x) -> list[float]:
@@ -657,11 +686,11 @@ def _markdown(summary: dict) -> str:
                         note=f"Stress: {i['stress_normalisation']}.")
     if "rate_sweep" in t:
         speeds = sorted({V for e in t["rate_sweep"].values() for V in e}, key=float)
-        lines += _table("Fracture strain versus pulling speed",
+        lines += _table("Fracture strain versus pulling speed (mean ± sem over the "
+                        "realisations that fractured, fractured/realisations)",
                         ["P", *(f"V = {V}" for V in speeds)],
-                        [[P, *((f"{_fmt(e[V]['mean'], e[V]['sem'])} "
-                                f"({e[V]['n_fractured']}/{e[V]['n']})") if V in e else ""
-                               for V in speeds)] for P, e in t["rate_sweep"].items()])
+                        [[P, *(_rate_cell(e[V]) if V in e else "" for V in speeds)]
+                         for P, e in t["rate_sweep"].items()])
     if "glsm" in t:
         lines += _table("Viscoelastic particles (gLSM)",
                         ["run", "scene", "final strain", "relaxed limit", "relaxed fraction",

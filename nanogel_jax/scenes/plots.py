@@ -94,7 +94,11 @@ def sigma_b_figure(P, sigma_b, lo, hi):
 
 
 def rate_figure(curves: dict[float, dict]):
-    r""":math:`\varepsilon_b(V)` (mean and standard error) for each P, log x axis."""
+    r""":math:`\varepsilon_b(V)` (mean and standard error) for each P, log x axis.
+
+    A curve may carry ``"end_strain"`` (per rate): where no realisation fractured by
+    then, an open triangle marks that lower bound.
+    """
     plt = _agg()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for k, (P, c) in enumerate(sorted(curves.items())):
@@ -102,6 +106,11 @@ def rate_figure(curves: dict[float, dict]):
         ax.errorbar(c["rate"], c["fracture_strain_mean"],
                     yerr=np.asarray(c["fracture_strain_std"]) / np.sqrt(n), fmt="o-",
                     capsize=3, color=f"C{k}", label=f"P = {P:g}")
+        if "end_strain" in c:
+            none = np.asarray(c["n_fractured"]) == 0
+            ax.plot(np.asarray(c["rate"])[none], np.asarray(c["end_strain"])[none], "^",
+                    mfc="none", ms=9, color=f"C{k}",
+                    label=f"P = {P:g}: none fractured by then" if none.any() else None)
     ax.set_xscale("log")
     ax.set_xlabel(r"pulling speed V [$d/\tau$]")
     ax.set_ylabel(r"fracture strain $\varepsilon_b$")

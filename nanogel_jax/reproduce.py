@@ -17,7 +17,8 @@ data can check (:func:`claims`).
 ``--quick`` is the 8x10 variant with fewer realisations (under 10 minutes on a 2-core
 CPU); the full design follows issue 8, reduced where it must be (stated in
 ``docs/reproduction.md``): the rate sweep runs on the 8x10 sample to strain 0.3, with
-fewer realisations at the two slowest speeds.
+fewer realisations at the two slowest speeds, and the slow paired stretch
+(``stretch_slow``, V = 3e-4) on 8x10 too.
 """
 
 from __future__ import annotations
@@ -339,9 +340,9 @@ def claims(results: dict) -> list[dict]:
                         f"{d['n_left_out']} at P = 1, left out)",
             "holds": bool(np.isfinite(d["z"]) and d["z"] > 3 and d["n_left_out"] == 0)})
         members = results.get(f"{name}_members", {}).get("0.8")
-        if members is not None:
-            out.append(_stable_fraction_falls(members) | {"experiment": name})
-        out.append(_coincide_below_yield(st) | {"experiment": name})
+        found = [_stable_fraction_falls(members)] if members is not None else []
+        for c in [*found, _coincide_below_yield(st)]:
+            out.append(c | {"claim": c["claim"] + at, "experiment": name})
     sweeps = [results[n] for n in RATE_SWEEPS if n in results]
     if sweeps and len({V for rs in sweeps for V in rs["rate"]}) >= 3:
         for P in sweeps[0]["per_P"]:

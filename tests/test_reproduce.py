@@ -156,7 +156,8 @@ def test_quick_stable_fraction_falls_and_curves_coincide_below_yield(quick_run):
 @pytest.mark.xfail(strict=True, reason="measured (docs/reproduction.md): at the default "
                    "speed V = 2e-3 d/tau the 8x10 sample is drag-dominated and P = 0.8 does "
                    "not fracture later than P = 1 (paired difference -0.008 +- 0.009, 8 "
-                   "pairs); strict, so a model change that shows the effect is noticed")
+                   "pairs), nor at 3e-4 in the full design (+0.037 +- 0.050, 8 pairs); "
+                   "strict, so a model change that shows the effect is noticed")
 def test_quick_dual_crosslinked_sample_fractures_later(quick_run):
     st = io.read_json(quick_run / "stretch" / io.RESULT)
     d = reproduce.paired_difference(st)

@@ -343,7 +343,7 @@ def claims(results: dict) -> list[dict]:
         found = [_stable_fraction_falls(members)] if members is not None else []
         for c in [*found, _coincide_below_yield(st)]:
             out.append(c | {"claim": c["claim"] + at, "experiment": name})
-    sweeps = [results[n] for n in RATE_SWEEPS if n in results]
+    sweeps = _sweeps(results)
     if sweeps and len({V for rs in sweeps for V in rs["rate"]}) >= 3:
         for P in sweeps[0]["per_P"]:
             out.append(_rate_maximum(sweeps, P))
@@ -387,6 +387,18 @@ def _strength_maximum(wb: dict) -> dict:
             "holds": holds}
 
 
+def _sweeps(results: dict) -> list[dict]:
+    """The finished rate sweeps (fast and slow part)."""
+    return [results[n] for n in RATE_SWEEPS if n in results]
+
+
+def _rate_points(sweeps: list[dict], P: str) -> list[tuple[float, np.ndarray, float]]:
+    """``(V, fracture strains, end strain)`` of one P over every sweep, by speed."""
+    return sorted(((float(V), np.asarray(e, float), rs["end_strain"]) for rs in sweeps
+                   for V, e in zip(rs["rate"], rs["per_P"][P]["fracture_strain"])),
+                  key=lambda row: row[0])
+
+
 def _rate_maximum(sweeps: list[dict], P: str) -> dict:
     """Does eps_b(V) of one P peak at an interior speed, clearly above both ends?
 
@@ -394,12 +406,8 @@ def _rate_maximum(sweeps: list[dict], P: str) -> dict:
     realisation not fractured by the end counts there, a lower bound; the slowest speed
     must then have fractured in full, or its eps_b is only bounded from below.
     """
-    per_V = {}
-    for rs in sweeps:
-        for V, e in zip(rs["rate"], rs["per_P"][P]["fracture_strain"]):
-            e = np.asarray(e, float)
-            per_V[float(V)] = (np.where(np.isfinite(e), e, rs["end_strain"]),
-                               int((~np.isfinite(e)).sum()))
+    per_V = {V: (np.where(np.isfinite(e), e, end), int((~np.isfinite(e)).sum()))
+             for V, e, end in _rate_points(sweeps, P)}
     Vs = sorted(per_V)
     stats = [_mean_sem(per_V[V][0]) for V in Vs]
     mean = np.array([m for m, _, _ in stats])
@@ -498,7 +506,7 @@ def write_report(out: Path, quick: bool) -> dict:
     for name in results:
         for png in sorted((out / name).glob("*.png")):
             shutil.copyfile(png, figures / f"{name}_{png.name}")
-    sweeps = [results[n] for n in RATE_SWEEPS if n in results]
+    sweeps = _sweeps(results)
     if len(sweeps) > 1:
         from .scenes import plots
 
@@ -550,17 +558,13 @@ def _tables(results: dict) -> dict:
                         for P, e in wb["per_P"].items()}
         t["weibull_info"] = {"horizon_steps": wb["horizon_steps"],
                              "stress_normalisation": wb["stress_normalisation"]}
-    rates = {}
-    for name in RATE_SWEEPS:
-        rs = results.get(name)
-        if rs:
-            for P, c in rs["per_P"].items():
-                for V, e in zip(rs["rate"], c["fracture_strain"]):
-                    rates.setdefault(P, {})[f"{V:g}"] = {**dict(zip(
-                        ("mean", "sem", "n_fractured"), _mean_sem(e))), "n": len(e),
-                        "end_strain": rs.get("end_strain")}
-    if rates:
-        t["rate_sweep"] = rates
+    sweeps = _sweeps(results)
+    if sweeps:
+        t["rate_sweep"] = {
+            P: {f"{V:g}": {**dict(zip(("mean", "sem", "n_fractured"), _mean_sem(e))),
+                           "n": len(e), "end_strain": end}
+                for V, e, end in _rate_points(sweeps, P)}
+            for P in sweeps[0]["per_P"]}
     cal = {n: r for n, r in results.items() if n.startswith("calibration_kT")}
     if cal:
         t["calibration"] = {
@@ -590,8 +594,7 @@ def _rate_curves(sweeps: list[dict]) -> dict[float, dict]:
     """eps_b(V) over several rate sweeps, per P, in the form of ``plots.rate_figure``."""
     curves = {}
     for P in sweeps[0]["per_P"]:
-        rows = sorted((float(V), np.asarray(e, float), rs["end_strain"]) for rs in sweeps
-                      for V, e in zip(rs["rate"], rs["per_P"][P]["fracture_strain"]))
+        rows = _rate_points(sweeps, P)
         ok = [np.isfinite(e) for _, e, _ in rows]
         curves[float(P)] = {
             "rate": [V for V, _, _ in rows], "end_strain": [x for _, _, x in rows],

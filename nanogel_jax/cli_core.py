@@ -42,8 +42,9 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -
     g.add_argument("--cols", type=int, default=15, help="units per row")
     g.add_argument("--row-gap", type=float, default=1.3, help="gap between facing rows (Delta)")
     g.add_argument("--valence", type=int, default=5, help="interactions per node")
-    g.add_argument("--valence-excludes-intra", action="store_true",
-                   help="do not count the 3 intra springs of a perimeter node in the valence")
+    g.add_argument("--valence-counts-intra", action="store_true",
+                   help="count the 3 intra springs of a perimeter node in the valence "
+                   "(leaves 2 inter-unit bonds per node instead of 5)")
     g.add_argument("--pick-order", choices=("shortest", "random"), default="shortest",
                    help="order of initial bonds when the valence cap binds")
     g = p.add_argument_group("model")
@@ -86,7 +87,7 @@ def model_and_params(args, loading: str = "free", **overrides):
     params = Params(**values)
     model = make_model(
         args.rows, args.cols, row_gap=args.row_gap, valence=args.valence,
-        intra_counts=not args.valence_excludes_intra, pick_order=args.pick_order,
+        intra_counts=args.valence_counts_intra, pick_order=args.pick_order,
         integrator=args.integrator, scheme=args.scheme, reform_law=args.reform_law,
         excluded_volume=args.excluded_volume, reform=not args.no_reform,
         refresh_every=args.refresh_every, skin=args.skin, loading=loading, **overrides,
@@ -111,7 +112,7 @@ def _demo(args) -> int:
     topo = model.topology
     print(f"sample {topo.rows}x{topo.cols}: {topo.n_units} units, {topo.n_nodes} nodes, "
           f"{topo.n_intra} intra springs; inter-unit valence {topo.inter_valence} per "
-          f"perimeter node ({'intra springs count' if topo.intra_counts else 'intra excluded'})")
+          f"perimeter node ({'intra springs count' if topo.intra_counts else 'intra springs not counted'})")
     print("initial bonds by length and direction:")
     for k, v in bond_census(topo, initial_bonds(topo, args.seed)).items():
         print(f"  {k:24s} {v}")

@@ -13,8 +13,13 @@ Indexing: unit ``u = row * cols + col``; perimeter index ``p = 6 u + (k - 1)`` f
 local node ``k`` in 1..6. Inter-unit bonds only ever join perimeter nodes.
 
 Valence cap (MODEL.md s.2, open point): each node subtends at most ``valence = 5``
-interactions. Default reading (``intra_counts=True``): the three intra springs of a
-perimeter node count, leaving it **2** inter-unit bonds. The other reading leaves 5.
+interactions. Default reading (``intra_counts=False``): the cap counts inter-unit
+bonds only, so a perimeter node may hold **5** of them; the only reading under which
+the dual-crosslinked sample fractures later than the all-stable one
+(``docs/reproduction.md``). The other reading (``intra_counts=True``: the three intra
+springs of a perimeter node count) leaves it 2. On the rows x cols samples the cap of 5
+never binds in preparation step 1 (every candidate pair is bonded); it binds when
+broken bonds reform under load.
 The initial network (preparation step 1) bonds every perimeter pair of different
 units closer than :math:`r_c` within the cap, taking pairs shortest first with ties
 broken by a seeded draw (``pick_order="shortest"``, default) or in a seeded random
@@ -137,7 +142,7 @@ def build_topology(
     *,
     row_gap: float = 1.3,
     valence: int = 5,
-    intra_counts: bool = True,
+    intra_counts: bool = False,
     pick_order: str = "shortest",
     r_cut: float = 2.0,
 ) -> Topology:

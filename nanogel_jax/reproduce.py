@@ -61,6 +61,7 @@ RATES_FAST = (1e-2, 3e-3, 1e-3)
 RATES_SLOW = (3e-4, 1e-4)
 STRETCHES = ("stretch", "stretch_slow")  # the paired stretch experiments
 RATE_SWEEPS = ("rate_sweep", "rate_sweep_slow")
+QUICK_STRETCH_SEEDS = 24
 
 
 def experiments(quick: bool = False) -> list[Experiment]:
@@ -70,9 +71,12 @@ def experiments(quick: bool = False) -> list[Experiment]:
         return [
             Experiment("preparation", "preparation statistics, 8x10, 8 seeds",
                        ("preparation", *s, "--seeds", "8", "--P", "0.8", "--P", "1.0")),
-            Experiment("stretch", "stretch 8x10, P = 0.8 and 1.0 paired, 8 seeds",
-                       ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds", "8",
-                        "--paired", "--max-strain", "0.4")),
+            # 24 pairs: the paired spread on 8x10 (0.06 per pair, docs/reproduction.md)
+            # puts the expected difference near 4 standard errors
+            Experiment("stretch", f"stretch 8x10, P = 0.8 and 1.0 paired, "
+                       f"{QUICK_STRETCH_SEEDS} seeds",
+                       ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds",
+                        str(QUICK_STRETCH_SEEDS), "--paired", "--max-strain", "0.4")),
             Experiment("weibull", "p_b(sigma) at P = 0.8 and 1.0, 8x10, 4 seeds",
                        ("weibull", *s, "--P", "0.8", "--P", "1.0", "--seeds", "4",
                         *_many("--stress", (0.06, 0.075, 0.09, 0.105, 0.12)))),
@@ -122,7 +126,7 @@ def _calibration_experiments() -> list[Experiment]:
 # Open points of MODEL.md, each flipped alone from the defaults (docs/reproduction.md).
 SENSITIVITY = {
     "default": (),
-    "valence_excludes_intra": ("--valence-excludes-intra",),
+    "valence_counts_intra": ("--valence-counts-intra",),
     "pick_order_random": ("--pick-order", "random"),
     "scheme_published": ("--scheme", "published"),
     "excluded_volume": ("--excluded-volume",),

@@ -40,10 +40,10 @@ def test_valence_cap_respected(intra_counts, cap, pick_order):
 
 
 def test_shortest_first_census_12x15():
-    """With the intra springs counting (2 inter-unit bonds per node), the 12x15 network:
-    every horizontal neighbour pair has its r=1 bond, every vertical pair its four bonds,
-    and only the outer rows keep r=sqrt(3) diagonal bonds."""
-    t = build_topology(12, 15)
+    """With the intra springs counting (2 inter-unit bonds per node, the other reading),
+    the 12x15 network: every horizontal neighbour pair has its r=1 bond, every vertical
+    pair its four bonds, and only the outer rows keep r=sqrt(3) diagonal bonds."""
+    t = build_topology(12, 15, intra_counts=True)
     census = bond_census(t, initial_bonds(t, 0))
     assert census == {
         "horizontal r=1.000": 12 * 14,
@@ -54,13 +54,17 @@ def test_shortest_first_census_12x15():
     assert sum(census.values()) == 884
 
 
-def test_other_valence_reading_has_more_bonds():
-    t = build_topology(12, 15, intra_counts=False)
+def test_default_valence_reading_bonds_every_candidate():
+    """5 inter-unit bonds per node: the cap never binds in preparation step 1."""
+    t = build_topology(12, 15)
+    assert t.inter_valence == 5 and not t.intra_counts
     assert len(initial_bonds(t, 0)) == len(t.candidate_pairs(t.r_cut)) == 1500
 
 
 def test_seeded_ties():
-    t = build_topology(1, 6)  # one row: the sqrt(3) diagonals tie and compete
+    # one row with the intra springs counted (cap 2): the sqrt(3) diagonals tie and
+    # compete (with the default cap of 5 every candidate is bonded and nothing competes)
+    t = build_topology(1, 6, intra_counts=True)
     a, b = initial_bonds(t, 0), initial_bonds(t, 0)
     np.testing.assert_array_equal(a, b)
     assert any(not np.array_equal(initial_bonds(t, s), a) for s in range(1, 8))
@@ -72,7 +76,8 @@ def test_seeded_ties():
         (dict(rows=0, cols=5), "rows must be >= 1"),
         (dict(rows=3, cols=0), "cols must be >= 1"),
         (dict(rows=3, cols=3, row_gap=-1.0), "row_gap"),
-        (dict(rows=3, cols=3, valence=3), "valence"),
+        (dict(rows=3, cols=3, valence=0), r"valence >= 1\)"),
+        (dict(rows=3, cols=3, valence=3, intra_counts=True), r"valence >= 4\)"),
         (dict(rows=3, cols=3, pick_order="tallest"), "pick_order"),
     ],
 )

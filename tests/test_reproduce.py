@@ -122,7 +122,7 @@ def test_rerun_skips_finished_experiments_and_the_report_is_written(tmp_path, mo
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
-    """`nanogel reproduce --quick` once for the slow tests below (8x10, 8 paired seeds)."""
+    """`nanogel reproduce --quick` once for the slow tests below (8x10, 24 paired seeds)."""
     out = tmp_path_factory.mktemp("reproduce_quick")
     assert cli.main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
     return out
@@ -153,15 +153,10 @@ def test_quick_stable_fraction_falls_and_curves_coincide_below_yield(quick_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured (docs/reproduction.md): at the default "
-                   "speed V = 2e-3 d/tau the 8x10 sample is drag-dominated and P = 0.8 does "
-                   "not fracture later than P = 1 (paired difference -0.008 +- 0.009, 8 "
-                   "pairs), nor at 3e-4 in the full design (+0.037 +- 0.050, 8 pairs); "
-                   "strict, so a model change that shows the effect is noticed")
 def test_quick_dual_crosslinked_sample_fractures_later(quick_run):
     st = io.read_json(quick_run / "stretch" / io.RESULT)
     d = reproduce.paired_difference(st)
-    assert d["n_pairs"] >= 6, d
+    assert d["n_pairs"] >= reproduce.QUICK_STRETCH_SEEDS - 2, d
     assert d["mean"] > 3 * d["sem"], d
 
 

@@ -175,12 +175,15 @@ def test_grow_neighbour_list():
 
 def _missing_pairs_along_a_pull(refresh_every):
     """Pairs closer than r_c that are not slots of the table, after each of 5 x 2000 steps
-    of a 3x5 pull at V = 0.02 d/tau (strain ~0.3: units slide and meet new neighbours)."""
+    of a 3x5 pull at V = 0.02 d/tau (strain ~0.3). The intra springs count toward the
+    valence (2 inter-unit bonds per node): that sparser network tears, and its units
+    slide and meet new neighbours, which the denser default network does not do here."""
     import numpy as np
 
     import nanogel_jax as ng
 
-    model = ng.make_model(3, 5, loading="velocity", refresh_every=refresh_every)
+    model = ng.make_model(3, 5, loading="velocity", refresh_every=refresh_every,
+                          intra_counts=True)
     params = ng.Params(P=0.8, speed=0.02)
     state = ng.prepare(model, ng.init_state(model, 0), params, notch=False)
     missing = []

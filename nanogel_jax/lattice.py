@@ -17,9 +17,10 @@ interactions. Default reading (``intra_counts=False``): the cap counts inter-uni
 bonds only, so a perimeter node may hold **5** of them; the only reading under which
 the dual-crosslinked sample fractures later than the all-stable one
 (``docs/reproduction.md``). The other reading (``intra_counts=True``: the three intra
-springs of a perimeter node count) leaves it 2. On the rows x cols samples the cap of 5
-never binds in preparation step 1 (every candidate pair is bonded); it binds when
-broken bonds reform under load.
+springs of a perimeter node count) leaves it 2. In the undeformed lattice a perimeter
+node has at most 3 candidate partners within :math:`r_c`, so the cap of 5 never binds in
+preparation step 1 (every candidate pair is bonded); the cap of 2 does, and it limits
+how many bonds a node may reform under load.
 The initial network (preparation step 1) bonds every perimeter pair of different
 units closer than :math:`r_c` within the cap, taking pairs shortest first with ties
 broken by a seeded draw (``pick_order="shortest"``, default) or in a seeded random

@@ -5,6 +5,9 @@ checks the claims MODEL.md s.4 makes that the quick design can check.
 """
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -120,11 +123,21 @@ def test_rerun_skips_finished_experiments_and_the_report_is_written(tmp_path, mo
     assert io.read_json(tmp_path / "preparation" / io.RESULT) == first
 
 
+def _reproduce_quick(out, *only):
+    """`nanogel reproduce --quick` in a fresh process with two host devices, as the
+    committed quick report was run (the numbers depend on the device count)."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    argv = [sys.executable, "-m", "nanogel_jax", "reproduce", "--quick", "--out", str(out),
+            "--no-progress", *(x for name in only for x in ("--only", name))]
+    done = subprocess.run(argv, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     """`nanogel reproduce --quick` once for the slow tests below (8x10, 24 paired seeds)."""
     out = tmp_path_factory.mktemp("reproduce_quick")
-    assert cli.main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    _reproduce_quick(out)
     return out
 
 
@@ -139,8 +152,8 @@ def _claim(out, start):
 def test_quick_reproduction_finishes_and_regenerates_the_same_numbers(quick_run, tmp_path):
     summary = io.read_json(quick_run / reproduce.SUMMARY)
     assert all(e["finished"] for e in summary["experiments"].values())
-    assert cli.main(["reproduce", "--quick", "--out", str(tmp_path), "--only", "preparation",
-                     "--no-progress"]) == 0
+    _reproduce_quick(tmp_path, "preparation")
+    assert io.read_json(tmp_path / "preparation" / io.RESULT)["versions"]["devices"] == 2
     assert (io.read_json(tmp_path / "preparation" / io.RESULT)["per_P"]
             == io.read_json(quick_run / "preparation" / io.RESULT)["per_P"])
 

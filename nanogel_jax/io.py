@@ -59,7 +59,7 @@ def versions() -> dict[str, str]:
         "jaxlib": jaxlib.__version__,
         "numpy": np.__version__,
         "backend": jax.default_backend(),
-        "devices": jax.device_count(),  # a batch is split over them (the splits vote apart)
+        "devices": jax.device_count(),  # a batch is sharded over them
     }
     return out
 

@@ -743,9 +743,8 @@ def _hint_cpu_devices() -> None:
 
     One CPU device spreads a small batch (the slow pulls run 2-24 members) over one core
     only; one host device per core shards each batch and about doubles the speed on two
-    cores. The committed reports ran with two; the device count is recorded in every
-    result (``versions.devices``), since each device's members vote on the rare branches
-    apart, and a rerun with the same count regenerates the same numbers.
+    cores. The committed reports ran with two; every result records the count
+    (``versions.devices``).
     """
     import os
 

@@ -110,9 +110,10 @@ def _demo(args) -> int:
     validate(params)
     folder = io.open_run_folder(args.out, "demo", vars_for_manifest(args))
     topo = model.topology
+    reading = "intra springs count" if topo.intra_counts else "intra springs not counted"
     print(f"sample {topo.rows}x{topo.cols}: {topo.n_units} units, {topo.n_nodes} nodes, "
           f"{topo.n_intra} intra springs; inter-unit valence {topo.inter_valence} per "
-          f"perimeter node ({'intra springs count' if topo.intra_counts else 'intra springs not counted'})")
+          f"perimeter node ({reading})")
     print("initial bonds by length and direction:")
     for k, v in bond_census(topo, initial_bonds(topo, args.seed)).items():
         print(f"  {k:24s} {v}")

@@ -14,8 +14,9 @@ Finally :func:`write_report` collects every ``result.json`` into ``summary.json`
 ``figures/`` (the PNGs), and evaluates the qualitative claims of MODEL.md s.4 that the
 data can check (:func:`claims`).
 
-``--quick`` is the 8x10 variant with fewer realisations (under 10 minutes on a 2-core
-CPU); the full design follows issue 8, reduced where it must be (stated in
+``--quick`` is the 8x10 variant with fewer realisations (about 14 minutes on a 2-core
+CPU with two host devices: its paired stretch needs 24 seeds for a meaningful 3-sem test
+of the dual-crosslink claim); the full design follows issue 8, reduced where it must be (stated in
 ``docs/reproduction.md``): the rate sweep runs on the 8x10 sample to strain 0.3, with
 fewer realisations at the two slowest speeds, and the slow paired stretch
 (``stretch_slow``, V = 3e-4) on 8x10 too.
@@ -774,7 +775,7 @@ def register(sub) -> None:
                        help="the publication's experiments with the defaults, one run folder "
                        "each, and a report")
     p.add_argument("--quick", action="store_true",
-                   help="the 8x10 variant with fewer realisations (< 10 min on 2 cores)")
+                   help="the 8x10 variant with fewer realisations (~14 min on 2 cores)")
     p.add_argument("--out", default=None,
                    help="folder of the run folders (default runs/reproduce[-quick])")
     p.add_argument("--only", action="append", default=None,

@@ -15,11 +15,11 @@ Finally :func:`write_report` collects every ``result.json`` into ``summary.json`
 data can check (:func:`claims`).
 
 ``--quick`` is the 8x10 variant with fewer realisations (about 14 minutes on a 2-core
-CPU with two host devices: its paired stretch needs 24 seeds for a meaningful 3-sem test
-of the dual-crosslink claim); the full design follows issue 8, reduced where it must be (stated in
-``docs/reproduction.md``): the rate sweep runs on the 8x10 sample to strain 0.3, with
-fewer realisations at the two slowest speeds, and the slow paired stretch
-(``stretch_slow``, V = 3e-4) on 8x10 too.
+CPU with two host devices: its paired stretch needs 24 seeds for a meaningful 3-sem
+test of the dual-crosslink claim); the full design follows issue 8, reduced where it
+must be (stated in ``docs/reproduction.md``): the rate sweep runs on the 8x10 sample to
+strain 0.3, with fewer realisations at the two slowest speeds, and the slow paired
+stretch (``stretch_slow``, V = 3e-4) on 8x10 too.
 """
 
 from __future__ import annotations

@@ -63,6 +63,8 @@ RATES_FAST = (1e-2, 3e-3, 1e-3)
 RATES_SLOW = (3e-4, 1e-4)
 STRETCHES = ("stretch", "stretch_slow")  # the paired stretch experiments
 RATE_SWEEPS = ("rate_sweep", "rate_sweep_slow")
+WEIBULLS = ("weibull", "weibull_fine")  # constant-stress parts, pooled in the report
+WEIBULL_FINE_STRESS = (0.085, 0.0875, 0.0925, 0.095, 0.0975)
 QUICK_STRETCH_SEEDS = 24
 
 
@@ -102,6 +104,11 @@ def experiments(quick: bool = False) -> list[Experiment]:
                     "--speed", "3e-4", "--max-strain", "0.45")),
         Experiment("weibull", "p_b(sigma) (10 stresses) and sigma_b(P), 12x15, 8 seeds",
                    ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8")),
+        # on 12x15 every P breaks between sigma = 0.09 and 0.10: a finer grid about that
+        # step, with seeds of its own, pooled with `weibull` per P in the report
+        Experiment("weibull_fine", "p_b(sigma) at 5 more stresses, 0.085 .. 0.0975, 12x15, "
+                   "8 seeds", ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8",
+                               "--seed0", "5000", *_many("--stress", WEIBULL_FINE_STRESS))),
         Experiment("rate_sweep", "fracture strain, V = 1e-2 .. 1e-3 d/tau, 8x10, 4 seeds",
                    ("rate-sweep", *r, "--P", "0.8", "--P", "1.0", "--seeds", "4",
                     *_many("--speed", RATES_FAST), "--max-strain", "0.3")),
@@ -353,10 +360,51 @@ def claims(results: dict) -> list[dict]:
     if sweeps and len({V for rs in sweeps for V in rs["rate"]}) >= 3:
         for P in sweeps[0]["per_P"]:
             out.append(_rate_maximum(sweeps, P))
-    wb = results.get("weibull")
+    wb = pooled_weibull(results)
     if wb is not None and "sigma_b_of_P" in wb and len(wb["P"]) > 2:
         out.append(_strength_maximum(wb))
     return out
+
+
+def pooled_weibull(results: dict) -> dict | None:
+    """The constant-stress parts (``WEIBULLS``) pooled per P and refitted.
+
+    The parts draw different seeds, so their realisations are independent and one P's
+    p_b(sigma) is the union of its stresses (counts added where a stress repeats); the
+    least-squares and maximum-likelihood fits and sigma_b(P) are redone over the union.
+    ``None`` when no part has finished; a single part is returned as it is.
+    """
+    from .analysis import weibull
+
+    parts = [n for n in WEIBULLS if n in results]
+    if len(parts) < 2:
+        return results[parts[0]] if parts else None
+    first = results[parts[0]]
+    for n in parts[1:]:
+        for key in ("horizon_steps", "P"):
+            if results[n][key] != first[key]:
+                raise ValueError(f"cannot pool {parts[0]} and {n}: {key} "
+                                 f"{first[key]} != {results[n][key]}")
+    per_P = {}
+    for P in first["per_P"]:
+        broken, total = {}, {}
+        for n in parts:
+            e = results[n]["per_P"][P]
+            for sigma, k in zip(e["sigma"], e["n_broken"]):
+                broken[sigma] = broken.get(sigma, 0) + int(k)
+                total[sigma] = total.get(sigma, 0) + int(e["n"])
+        sigma = sorted(broken)
+        k = np.array([broken[s] for s in sigma])
+        n = np.array([total[s] for s in sigma])
+        per_P[P] = {"sigma": sigma, "n": n.tolist(), "n_broken": k.tolist(),
+                    "p_break": (k / n).tolist(),
+                    "least_squares": weibull.fit_least_squares(sigma, k / n),
+                    "maximum_likelihood": weibull.fit_maximum_likelihood(sigma, k, n)}
+    ml = [per_P[f"{P:g}"]["maximum_likelihood"] for P in first["P"]]
+    return {"P": first["P"], "per_P": per_P, "horizon_steps": first["horizon_steps"],
+            "stress_normalisation": first["stress_normalisation"], "parts": parts,
+            "sigma_b_of_P": {"P": first["P"], "sigma_b": [m["sigma_b"] for m in ml],
+                             "sigma_b_ci95": [m["sigma_b_ci95"] for m in ml]}}
 
 
 def sigma_b_interval(entry: dict, ml: dict) -> tuple[float, float, float]:
@@ -517,6 +565,9 @@ def write_report(out: Path, quick: bool) -> dict:
         from .scenes import plots
 
         plots.save(plots.rate_figure(_rate_curves(sweeps)), figures / "rate_sweeps.png")
+    wb = pooled_weibull(results)
+    if wb is not None and "parts" in wb:
+        _pooled_weibull_figures(wb, figures)
     summary = {"variant": "quick" if quick else "full", "versions": io.versions(),
                "experiments": {e.name: {"what": e.what, "finished": e.name in results,
                                         "wall_s": timings.get(e.name, {}).get("wall_s"),
@@ -556,14 +607,15 @@ def _tables(results: dict) -> dict:
                                                  ["strain"][-1])}
         if st.get("paired"):
             t[f"{name}_paired_difference"] = paired_difference(st)
-    wb = results.get("weibull")
+    wb = pooled_weibull(results)
     if wb:
         t["weibull"] = {P: {"sigma": e["sigma"], "n": e["n"], "p_break": e["p_break"],
                             "least_squares": _fit(e["least_squares"]),
                             "maximum_likelihood": _fit(e["maximum_likelihood"])}
                         for P, e in wb["per_P"].items()}
         t["weibull_info"] = {"horizon_steps": wb["horizon_steps"],
-                             "stress_normalisation": wb["stress_normalisation"]}
+                             "stress_normalisation": wb["stress_normalisation"],
+                             "experiments": wb.get("parts", ["weibull"])}
     sweeps = _sweeps(results)
     if sweeps:
         t["rate_sweep"] = {
@@ -594,6 +646,20 @@ def _tables(results: dict) -> dict:
                                        else {})
                      for n, r in glsm.items()}
     return t
+
+
+def _pooled_weibull_figures(wb: dict, figures: Path) -> None:
+    """``weibull_pooled.png`` (probability plot) and ``sigma_b_pooled.png`` (sigma_b(P),
+    maximum likelihood or a step's bracket, 95%)."""
+    from .scenes import plots
+
+    per_P = {float(P): e for P, e in wb["per_P"].items()}
+    plots.save(plots.weibull_figure(per_P, title=f"pooled: {' + '.join(wb['parts'])}, "
+                                    f"horizon {wb['horizon_steps']} steps"),
+               figures / "weibull_pooled.png")
+    iv = np.array([sigma_b_interval(e, e["maximum_likelihood"]) for e in per_P.values()])
+    if np.isfinite(iv).all():
+        plots.save(plots.sigma_b_figure(list(per_P), *iv.T), figures / "sigma_b_pooled.png")
 
 
 def _rate_curves(sweeps: list[dict]) -> dict[float, dict]:
@@ -685,15 +751,19 @@ def _markdown(summary: dict) -> str:
         rows = []
         for P, e in t["weibull"].items():
             ml, ls = e["maximum_likelihood"], e["least_squares"]
-            rows.append([P, e["n"], ", ".join(f"{s:g}: {p:.2f}" for s, p in
-                                             zip(e["sigma"], e["p_break"])),
+            n = sorted(set(np.atleast_1d(e["n"]).tolist()))
+            rows.append([P, "/".join(str(k) for k in n),
+                         ", ".join(f"{s:g}: {p:.2f}" for s, p in zip(e["sigma"], e["p_break"])),
                          f"{_fmt(ml['sigma_b'])} {_ci(ml['sigma_b_ci95'])}",
                          f"{_fmt(ml['m'], digits=3)} {_ci(ml['m_ci95'])}",
                          _fmt(ls["sigma_b"]), _fmt(ls["m"], digits=3)])
+        parts = i.get("experiments", ["weibull"])
         lines += _table(f"Constant stress (horizon {i['horizon_steps']} steps)",
                         ["P", "n per sigma", "p_b at sigma", "ML sigma_b (95% CI)",
                          "ML m (95% CI)", "LS sigma_b", "LS m"], rows,
-                        note=f"Stress: {i['stress_normalisation']}.")
+                        note=f"Stress: {i['stress_normalisation']}."
+                        + (f" Pooled per P over {' + '.join(parts)} (different seeds), "
+                           "fits over the union." if len(parts) > 1 else ""))
     if "rate_sweep" in t:
         speeds = sorted({V for e in t["rate_sweep"].values() for V in e}, key=float)
         lines += _table("Fracture strain versus pulling speed (mean ± sem over the "

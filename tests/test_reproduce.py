@@ -194,3 +194,27 @@ def test_strength_maximum_reads_fits_and_steps():
     assert claim({"0.5": low, "0.8": low, "1": step})["holds"] is False  # largest at P = 1
     none = entry([0, 0, 0, 0], math.nan, [math.nan, math.nan])
     assert claim({"0.5": low, "0.8": peak, "1": none})["holds"] is None  # undetermined
+
+
+def test_constant_stress_parts_pool_per_P_and_refit():
+    from nanogel_jax.analysis import weibull
+
+    def part(sigma, n_broken, n=8, horizon=10000):
+        return {"P": [0.8], "horizon_steps": horizon, "stress_normalisation": "test",
+                "per_P": {"0.8": {"sigma": sigma, "n": n, "n_broken": n_broken}}}
+
+    coarse = part([0.08, 0.09, 0.10], [0, 3, 8])
+    fine = part([0.09, 0.0925, 0.095], [4, 5, 7])
+    assert reproduce.pooled_weibull({"weibull": coarse}) is coarse
+    wb = reproduce.pooled_weibull({"weibull": coarse, "weibull_fine": fine})
+    e = wb["per_P"]["0.8"]
+    assert e["sigma"] == [0.08, 0.09, 0.0925, 0.095, 0.10]
+    assert e["n_broken"] == [0, 7, 5, 7, 8] and e["n"] == [8, 16, 8, 8, 8]
+    assert e["p_break"] == pytest.approx([0, 7 / 16, 5 / 8, 7 / 8, 1])
+    direct = weibull.fit_maximum_likelihood(e["sigma"], [0, 7, 5, 7, 8], [8, 16, 8, 8, 8])
+    assert e["maximum_likelihood"]["sigma_b"] == pytest.approx(direct["sigma_b"])
+    assert 0.09 < wb["sigma_b_of_P"]["sigma_b"][0] < 0.095
+    assert wb["parts"] == ["weibull", "weibull_fine"]
+    with pytest.raises(ValueError, match="horizon_steps"):
+        reproduce.pooled_weibull({"weibull": coarse, "weibull_fine": part([0.09], [4],
+                                                                           horizon=5000)})

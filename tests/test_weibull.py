@@ -43,3 +43,13 @@ def test_all_or_none_broke_is_said_clearly():
         assert "every sample broke" in fit["note"] and np.isnan(fit["m"])
     step = np.where(SIGMA > 0.025, N, 0)
     assert "unbounded" in fit_maximum_likelihood(SIGMA, step, N)["note"]
+
+
+def test_the_figure_shows_the_transition_window():
+    from nanogel_jax.scenes.plots import _transition_window
+
+    sigma = [0.05, 0.08, 0.09, 0.10, 0.12]
+    lo, hi = _transition_window({0.5: {"sigma": sigma, "p_break": [0, 0, 0.5, 1, 1]},
+                                 1.0: {"sigma": sigma, "p_break": [0, 0, 0, 0.25, 1]}})
+    pad = 0.03 * (0.12 - 0.08)
+    assert (lo, hi) == (0.08 - pad, 0.12 + pad)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..analysis.weibull import weibull_cdf
 from ..plotting import _agg, draw_sample, save
 
 STRESS_LABEL = r"$\sigma$ = right-edge force / $H_0$  [$\kappa$]"
@@ -50,34 +51,71 @@ def stretch_figure(summaries: dict[float, dict], title: str | None = None):
     return fig
 
 
-def weibull_figure(fits: dict[float, dict], title: str | None = None):
-    r"""Weibull probability plot :math:`\ln(-\ln(1-p_b))` vs :math:`\ln\sigma` with both fits.
+def _transition_window(fits: dict[float, dict]) -> tuple[float, float]:
+    """Stresses from the last one at which no P broke anything below its first break, to
+    the first one at which every P broke everything above its last survivor."""
+    lo, hi = [], []
+    for f in fits.values():
+        sigma, p = np.asarray(f["sigma"], float), np.asarray(f["p_break"], float)
+        some, not_all = sigma[p > 0], sigma[p < 1]
+        first, last = (some.min() if some.size else sigma.max(),
+                       not_all.max() if not_all.size else sigma.min())
+        lo.append(sigma[sigma < first].max() if (sigma < first).any() else sigma.min())
+        hi.append(sigma[sigma > last].min() if (sigma > last).any() else sigma.max())
+    lo_s, hi_s = min(lo), max(hi)
+    pad = 0.03 * (hi_s - lo_s) if hi_s > lo_s else 0.05 * lo_s
+    return lo_s - pad, hi_s + pad
 
-    ``fits`` maps P to a dict with ``sigma``, ``p_break``, ``n`` and the
-    ``least_squares`` / ``maximum_likelihood`` results of
-    :mod:`nanogel_jax.analysis.weibull`. Points with p = 0 or 1 are drawn at the edges.
+
+def weibull_figure(fits: dict[float, dict], title: str | None = None):
+    r"""p_b(sigma) with the fitted Weibull law, and the Weibull probability plot.
+
+    Left: the fraction broken within the horizon at each stress (bars: binomial standard
+    error) and the maximum-likelihood law :math:`p_b = 1 - \exp[-(\sigma/\sigma_b)^m]`.
+    Right: :math:`\ln(-\ln(1-p_b))` against :math:`\ln\sigma` for the stresses with
+    0 < p_b < 1, with both fits (solid: maximum likelihood, dotted: least squares). Both
+    panels show the transition window: from the last stress at which no P broke anything
+    to the first at which every P broke everything.
+
+    ``fits`` maps P to a dict with ``sigma``, ``p_break``, ``n`` (per stress or one for
+    all) and the ``least_squares`` / ``maximum_likelihood`` results of
+    :mod:`nanogel_jax.analysis.weibull`.
     """
     plt = _agg()
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, (ax_p, ax_w) = plt.subplots(1, 2, figsize=(11, 4.5))
+    lo, hi = _transition_window(fits)
+    x = np.linspace(lo, hi, 200)
     for k, (P, f) in enumerate(sorted(fits.items())):
         c = f"C{k}"
         sigma, p = np.asarray(f["sigma"], float), np.asarray(f["p_break"], float)
-        inner = (p > 0) & (p < 1)
-        ax.plot(np.log(sigma[inner]), np.log(-np.log1p(-p[inner])), "o", color=c,
-                label=f"P = {P:g}")
-        lo, hi = np.log(sigma.min()), np.log(sigma.max())
-        x = np.linspace(lo - 0.1, hi + 0.1, 50)
-        for name, ls in (("maximum_likelihood", "-"), ("least_squares", ":")):
-            fit = f.get(name)
-            if fit and np.isfinite(fit.get("sigma_b", np.nan)):
-                ax.plot(x, fit["m"] * (x - np.log(fit["sigma_b"])), ls, color=c,
-                        label=f"  {name.replace('_', ' ')}: $\\sigma_b$ = {fit['sigma_b']:.4g}, "
-                        f"m = {fit['m']:.3g}")
-    ax.set_xlabel(r"$\ln \sigma$  ($\sigma$ = applied edge force / $H_0$ [$\kappa$])")
-    ax.set_ylabel(r"$\ln[-\ln(1 - p_b)]$")
-    ax.legend(fontsize=7)
+        n = np.broadcast_to(np.asarray(f.get("n", 1), float), p.shape)
+        shown = (sigma >= lo) & (sigma <= hi)
+        ml, ls = f.get("maximum_likelihood") or {}, f.get("least_squares") or {}
+        label = f"P = {P:g}"
+        if np.isfinite(ml.get("sigma_b", np.nan)):
+            label += f": ML $\\sigma_b$ = {ml['sigma_b']:.4g}, m = {ml['m']:.3g}"
+            ax_p.plot(x, weibull_cdf(x, ml["sigma_b"], ml["m"]), "-", color=c, lw=1)
+        if np.isfinite(ls.get("sigma_b", np.nan)):
+            label += f"; LS {ls['sigma_b']:.4g}, {ls['m']:.3g}"
+        ax_p.errorbar(sigma[shown], p[shown], yerr=np.sqrt(p * (1 - p) / n)[shown], fmt="o",
+                      ms=4, capsize=2, color=c, label=label)
+        inner = shown & (p > 0) & (p < 1)
+        ax_w.plot(np.log(sigma[inner]), np.log(-np.log1p(-p[inner])), "o", color=c)
+        for fit, style in ((ml, "-"), (ls, ":")):
+            if np.isfinite(fit.get("sigma_b", np.nan)):
+                ax_w.plot(np.log(x), fit["m"] * (np.log(x) - np.log(fit["sigma_b"])), style,
+                          color=c, lw=1)
+    ax_p.set_xlim(lo, hi)
+    ax_p.set_xlabel(r"$\sigma$ = applied edge force / $H_0$ [$\kappa$]")
+    ax_p.set_ylabel(r"$p_b$ (broken within the horizon)")
+    ax_p.legend(fontsize=7, loc="upper left")
+    ax_w.set_xlim(np.log(lo), np.log(hi))
+    ax_w.set_ylim(np.log(-np.log1p(-0.02)), np.log(-np.log(0.02)))
+    ax_w.set_xlabel(r"$\ln \sigma$")
+    ax_w.set_ylabel(r"$\ln[-\ln(1 - p_b)]$  (0.02 < $p_b$ < 0.98 shown)")
     if title:
-        ax.set_title(title, fontsize=9)
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
     return fig
 
 

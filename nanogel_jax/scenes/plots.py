@@ -67,6 +67,12 @@ def _transition_window(fits: dict[float, dict]) -> tuple[float, float]:
     return lo_s - pad, hi_s + pad
 
 
+def _fitted(fit: dict) -> bool:
+    """A fit that identified sigma_b (``None``: NaN read back from JSON)."""
+    value = fit.get("sigma_b")
+    return value is not None and bool(np.isfinite(value))
+
+
 def weibull_figure(fits: dict[float, dict], title: str | None = None):
     r"""p_b(sigma) with the fitted Weibull law, and the Weibull probability plot.
 
@@ -92,17 +98,17 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None):
         shown = (sigma >= lo) & (sigma <= hi)
         ml, ls = f.get("maximum_likelihood") or {}, f.get("least_squares") or {}
         label = f"P = {P:g}"
-        if np.isfinite(ml.get("sigma_b", np.nan)):
+        if _fitted(ml):
             label += f": ML $\\sigma_b$ = {ml['sigma_b']:.4g}, m = {ml['m']:.3g}"
             ax_p.plot(x, weibull_cdf(x, ml["sigma_b"], ml["m"]), "-", color=c, lw=1)
-        if np.isfinite(ls.get("sigma_b", np.nan)):
+        if _fitted(ls):
             label += f"; LS {ls['sigma_b']:.4g}, {ls['m']:.3g}"
         ax_p.errorbar(sigma[shown], p[shown], yerr=np.sqrt(p * (1 - p) / n)[shown], fmt="o",
                       ms=4, capsize=2, color=c, label=label)
         inner = shown & (p > 0) & (p < 1)
         ax_w.plot(np.log(sigma[inner]), np.log(-np.log1p(-p[inner])), "o", color=c)
         for fit, style in ((ml, "-"), (ls, ":")):
-            if np.isfinite(fit.get("sigma_b", np.nan)):
+            if _fitted(fit):
                 ax_w.plot(np.log(x), fit["m"] * (np.log(x) - np.log(fit["sigma_b"])), style,
                           color=c, lw=1)
     ax_p.set_xlim(lo, hi)

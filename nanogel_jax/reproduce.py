@@ -63,6 +63,7 @@ RATES_FAST = (1e-2, 3e-3, 1e-3)
 RATES_SLOW = (3e-4, 1e-4)
 STRETCHES = ("stretch", "stretch_slow")  # the paired stretch experiments
 RATE_SWEEPS = ("rate_sweep", "rate_sweep_slow")
+HOLDS = {True: "yes", False: "no", None: "n/a"}  # a claim's verdict, as reported
 WEIBULLS = ("weibull", "weibull_fine")  # constant-stress parts, pooled in the report
 WEIBULL_FINE_STRESS = (0.085, 0.0875, 0.0925, 0.095, 0.0975)
 QUICK_STRETCH_SEEDS = 24
@@ -670,6 +671,7 @@ def _rate_curves(sweeps: list[dict]) -> dict[float, dict]:
         ok = [np.isfinite(e) for _, e, _ in rows]
         curves[float(P)] = {
             "rate": [V for V, _, _ in rows], "end_strain": [x for _, _, x in rows],
+            "fracture_strain": [e for _, e, _ in rows],
             "n_fractured": [int(f.sum()) for f in ok],
             "fracture_strain_mean": [np.mean(e[f]) if f.any() else np.nan
                                      for (_, e, _), f in zip(rows, ok)],
@@ -801,7 +803,7 @@ def _markdown(summary: dict) -> str:
         lines += _table("Qualitative claims of MODEL.md s.4",
                         ["claim", "criterion", "measured", "holds"],
                         [[c["claim"], c["criterion"], c["measured"],
-                          {True: "yes", False: "no", None: "n/a"}[c["holds"]]]
+                          HOLDS[c["holds"]]]
                          for c in summary["claims"]])
     return "\n".join(lines) + "\n"
 
@@ -833,7 +835,7 @@ def _reproduce(args) -> int:
     _hint_cpu_devices()
     summary = run_all(out, args.quick, only=args.only, progress=args.progress)
     for c in summary["claims"]:
-        print(f"  {'yes' if c['holds'] else 'NO '}  {c['claim']}: {c['measured']}")
+        print(f"  {HOLDS[c['holds']]:3}  {c['claim']}: {c['measured']}")
     return 0
 
 

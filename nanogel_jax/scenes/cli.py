@@ -330,7 +330,8 @@ def _rate_sweep(args) -> int:
     })
     io.write_npz(folder / "result.npz", rate=np.asarray(rates),
                  **{f"P{P:g}_fracture_strain": c["fracture_strain"] for P, c in curves.items()})
-    plots.save(plots.rate_figure(curves), folder / "fracture_strain_of_rate.png")
+    plots.save(plots.rate_figure(curves, end_strain=config.max_strain),
+               folder / "fracture_strain_of_rate.png")
     for P, c in curves.items():
         print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates}")
     print(f"wrote {folder / io.RESULT}")

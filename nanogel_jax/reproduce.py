@@ -650,8 +650,8 @@ def _tables(results: dict) -> dict:
 
 
 def _pooled_weibull_figures(wb: dict, figures: Path) -> None:
-    """``weibull_pooled.png`` (probability plot) and ``sigma_b_pooled.png`` (sigma_b(P),
-    maximum likelihood or a step's bracket, 95%)."""
+    """``weibull_pooled.png`` (p_b(sigma) with the fitted law, and the probability plot)
+    and ``sigma_b_pooled.png`` (sigma_b(P): maximum likelihood or a step's bracket, 95%)."""
     from .scenes import plots
 
     per_P = {float(P): e for P, e in wb["per_P"].items()}

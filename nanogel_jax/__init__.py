@@ -11,6 +11,7 @@ Quick start::
 
 __version__ = "0.1.0"
 
+from . import units
 from .lattice import Topology, bond_census, build_topology, initial_bonds
 from .model import Model, init_state, make_model, make_step, stack_states
 from .params import Params, validate
@@ -39,5 +40,6 @@ __all__ = [
     "prepare",
     "run",
     "stack_states",
+    "units",
     "validate",
 ]

@@ -144,13 +144,15 @@ def _with_incident(bonds: BondTable, occupied, **changes):
                      rank_i=rank_i, rank_j=rank_j), overflow
 
 
-def refresh(bonds: BondTable, neighbours, positions, notch, r_keep):
+def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=None):
     r"""Refresh the candidate pairs of the slot table (jit-able; one realisation).
 
     Keeps every bonded or once-bonded slot and every candidate still closer than
     ``r_keep`` (:math:`r_c + \text{skin}`), drops the other candidates, and inserts the
     new perimeter pairs closer than ``r_keep`` (from unit pairs of the updated
     neighbour list, excluding the ``notch`` unit pair) into free slots in order.
+    ``labile_of(i, j)`` gives the type of an inserted pair (``chemistry.new_pair_labile``;
+    ``None``: every inserted pair is labile).
 
     Returns ``(bonds, neighbours, error_bits)``.
     """
@@ -207,13 +209,15 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep):
     def put(base, values):
         return base.at[target].set(values, mode="drop")
 
+    new_labile = jnp.ones(C, bool) if labile_of is None else labile_of(ci[src], cj[src])
+
     new_bonds, inc_over = _with_incident(
         bonds,
         occupied=put(keep, jnp.ones(C, bool)),
         i=put(jnp.where(keep, bonds.i, 0), ci[src]),
         j=put(jnp.where(keep, bonds.j, 0), cj[src]),
         weight=jnp.where(keep, bonds.weight, 0.0),
-        labile=put(jnp.where(keep, bonds.labile, False), jnp.ones(C, bool)),
+        labile=put(jnp.where(keep, bonds.labile, False), new_labile),
         bonded=jnp.where(keep, bonds.bonded, False),
     )
     err |= jnp.where(inc_over, INCIDENT_OVERFLOW, 0)
@@ -221,7 +225,8 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep):
 
 
 def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notch, r_keep,
-                     skin: float, allowed, batch_axis: str | None = None, frozen=False):
+                     skin: float, allowed, batch_axis: str | None = None, frozen=False,
+                     labile_of=None):
     r""":func:`refresh` when a node has moved more than half the skin since the last one.
 
     The Verlet criterion: a pair outside :math:`r_c + \text{skin}` at the last refresh
@@ -230,7 +235,8 @@ def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notc
     would change nothing a bond can form on. Checked where ``allowed`` (a scalar bool,
     ``step % refresh_every == 0``); under ``vmap`` with ``batch_axis`` the batch
     refreshes together when any member has moved (one branch, not a select). A
-    ``frozen`` realisation (stopped or failed) keeps its table.
+    ``frozen`` realisation (stopped or failed) keeps its table. ``labile_of``: as in
+    :func:`refresh`.
 
     Returns ``(bonds, neighbours, refreshed_at, error_bits)``.
     """
@@ -241,7 +247,7 @@ def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notc
         moved = jax.lax.psum(moved.astype(jnp.int32), batch_axis) > 0
 
     def do_refresh(args):
-        b, n, err = refresh(args[0], args[1], positions, notch, r_keep)
+        b, n, err = refresh(args[0], args[1], positions, notch, r_keep, labile_of)
         new = jax.tree_util.tree_map(lambda o, x: jnp.where(frozen, o, x), args,
                                      (b, n, positions))
         return (*new, jnp.where(frozen, 0, err).astype(jnp.int32))

@@ -41,7 +41,7 @@ def triple32(x):
 def hash_bits(key, step, n: int, stream: int = 0):
     """``n`` pseudo-random uint32 words for ``(key, step)``; ``stream`` selects a substream."""
     key = jnp.asarray(key, jnp.uint32)
-    s = triple32(jnp.asarray(step).astype(jnp.uint32) ^ key[0] ^ jnp.uint32(stream * _GOLDEN))
+    s = triple32(jnp.asarray(step).astype(jnp.uint32) ^ key[0] ^ jnp.uint32((stream * _GOLDEN) & 0xFFFFFFFF))
     x = jnp.arange(n, dtype=jnp.uint32) * jnp.uint32(_GOLDEN) + s
     return triple32(triple32(x) ^ key[1])
 
@@ -61,3 +61,16 @@ def uniform(key, step, n: int, dtype, impl: str = "hash"):
     else:
         u = (hi + 0.5) * scale  # exact near 0, where small probabilities are decided
     return jnp.minimum(u, 1.0 - jnp.finfo(dtype).epsneg)  # rounding must not reach 1
+
+
+def pair_uniform(key, i, j, n_perimeter: int, stream: int, dtype):
+    r"""A uniform in (0, 1) for each node pair ``(i, j)``, a pure function of
+    ``(key, stream, i, j)``: the same pair draws the same number whenever, and in
+    whichever slot, it is drawn (float32 resolution :math:`2^{-32}` near 0)."""
+    key = jnp.asarray(key, jnp.uint32)
+    s = triple32(key[0] ^ jnp.uint32((stream * _GOLDEN) & 0xFFFFFFFF))
+    pair = (jnp.asarray(i).astype(jnp.uint32) * jnp.uint32(n_perimeter)
+            + jnp.asarray(j).astype(jnp.uint32))
+    bits = triple32(triple32(pair * jnp.uint32(_GOLDEN) + s) ^ key[1])
+    u = (bits.astype(dtype) + 0.5) * 2.0**-32
+    return jnp.minimum(u, 1.0 - jnp.finfo(dtype).epsneg)

@@ -36,7 +36,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from . import potentials
+from . import draws, potentials
 from .params import Params
 from .potentials import take
 from .state import NONFINITE_RATES, BondTable
@@ -45,6 +45,7 @@ SCHEMES = ("exact", "published")
 REFORM_LAWS = ("published", "consistent")
 # log(K dt) above which 1 - exp(-K dt) == 1 in float64 already; clipping there is exact.
 _LOG_KDT_MAX = 30.0
+_PRIORITY_STREAM = 0x9A1
 
 
 def tension(r, kappa_b):
@@ -156,27 +157,45 @@ def event_probability(r, connected, bonds: BondTable, params: Params, scheme: st
     return _relaxation(jnp.where(connected, log_kr, log_kf) + log_dt)
 
 
-def accept_formations(proposed, connected, bonds: BondTable, inter_valence: int):
-    """Formation proposals allowed by the valence cap at both ends of each slot.
+def formation_priority(key, step, n_slots: int):
+    """``priority()``: this step's seeded formation priority of every slot, ``uint32[C]``
+    (lower goes first), an independent stream of the step's draws."""
+    return lambda: draws.hash_bits(key, step, n_slots, _PRIORITY_STREAM)
 
-    At every node, proposals are taken in incident-list order while the node has free
-    valence (counted before this step's events); a bond forms only if both ends accept.
-    Deterministic, and conservative: a refused proposal simply tries again next step.
+
+def accept_formations(proposed, connected, bonds: BondTable, inter_valence: int, priority):
+    r"""Formation proposals allowed by the valence cap at both ends of each slot.
+
+    Free valence is counted before this step's events: :math:`f_n = v - c_n` at node
+    :math:`n` with :math:`c_n` connected bonds. A proposal is *viable* when both of its
+    nodes have :math:`f > 0` (a full partner refuses, so its proposal uses up nothing).
+    At each node the viable proposals are ranked by ``priority()`` (a seeded uint32 per
+    slot, :func:`formation_priority`; ``None``: slot order), ties broken by slot index,
+    one order shared by both ends, and the first
+    :math:`f_n` are accepted; a bond forms where both ends accept. The globally first
+    viable proposal is first at both of its nodes, so whenever a pair may form, at least
+    one bond forms in the step (no pair is refused for ever), and no node exceeds the
+    cap. Refused proposals try again at the next step.
     """
     M, Np = bonds.incident.shape
-    # One gather per incident entry reads both flags: connected + 2 * proposed.
-    code = jnp.concatenate([connected.astype(jnp.int32) + 2 * proposed.astype(jnp.int32),
-                            jnp.zeros(1, jnp.int32)])
-    at = [take(code, bonds.incident[m]) for m in range(M)]
-    free = inter_valence - sum(c & 1 for c in at)
-    seen = jnp.zeros_like(free)
+    pad1 = jnp.zeros(1, jnp.int32)
+    free = inter_valence - sum(take(jnp.concatenate([connected.astype(jnp.int32), pad1]),
+                                    bonds.incident[m]) for m in range(M))
+    viable = proposed & (take(free, bonds.i) > 0) & (take(free, bonds.j) > 0)
+    viable_at = [take(jnp.concatenate([viable, jnp.zeros(1, bool)]), bonds.incident[m])
+                 for m in range(M)]
+    prio = jnp.zeros(bonds.capacity, jnp.uint32) if priority is None else priority()
+    prio_at = [take(jnp.concatenate([prio, jnp.zeros(1, prio.dtype)]), bonds.incident[m])
+               for m in range(M)]
+    slot_at = [bonds.incident[m] for m in range(M)]
     ok_at = []
-    for c in at:  # proposals taken in list order while valence is free
-        p = c >> 1
-        ok_at.append((p > 0) & (seen < free))
-        seen = seen + p
+    for m in range(M):  # rank of entry m among the node's viable proposals
+        ahead = sum((viable_at[k] & ((prio_at[k] < prio_at[m])
+                                     | ((prio_at[k] == prio_at[m]) & (slot_at[k] < slot_at[m]))))
+                    .astype(jnp.int32) for k in range(M) if k != m)
+        ok_at.append(viable_at[m] & (ahead < free))
     ok_flat = jnp.concatenate(ok_at)  # entry m of node n at m * Np + n
-    return (proposed & take(ok_flat, bonds.rank_i * Np + bonds.i)
+    return (viable & take(ok_flat, bonds.rank_i * Np + bonds.i)
             & take(ok_flat, bonds.rank_j * Np + bonds.j))
 
 
@@ -203,13 +222,15 @@ def kinetics_step(
     scheme: str = "exact",
     reform_law: str = "published",
     reform: bool = True,
+    priority=None,
     batch_axis: str | None = None,
 ):
     """One stochastic kinetics step of every slot given pair distances ``r`` and draws ``u``.
 
     A connected bond breaks with ``p_break`` (and always once stretched past ``r_cut``);
     a broken or candidate pair closer than ``r_cut`` forms with ``p_form`` if the valence
-    cap allows it at both ends (only when ``reform``). Returns ``(bonds, error_bits)``.
+    cap allows it at both ends (only when ``reform``; :func:`accept_formations` with
+    ``priority``, see :func:`formation_priority`). Returns ``(bonds, error_bits)``.
 
     ``batch_axis``: name of the ``vmap`` axis this runs under, if any; the valence logic
     is then skipped when no member of the batch has an event (one branch for the batch).
@@ -228,7 +249,8 @@ def kinetics_step(
     def update(_):
         stays = connected & ~breaks
         if reform:
-            stays = stays | accept_formations(proposed, connected, bonds, inter_valence)
+            stays = stays | accept_formations(proposed, connected, bonds, inter_valence,
+                                              priority)
         return outcome(stays)
 
     # Events are rare: most steps skip the valence logic (the same outcome without

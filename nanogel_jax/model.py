@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import candidates, draws, integrators, kinetics, potentials
+from . import chemistry as chemistry_lib
 from .lattice import Topology, build_topology, initial_bonds
 from .params import Params
 from .state import NONFINITE_POSITIONS, BondTable, NetworkState
@@ -52,6 +53,12 @@ class Model:
         scheme: per-step update, ``"exact"`` two-state (default) or ``"published"``.
         reform_law: ``"published"`` (default) or ``"consistent"`` (see kinetics).
         excluded_volume: never-bonded pairs closer than r_c repel (default off).
+        chemistry: which pairs may form bonds (docs/model.md, "Bond chemistry").
+            ``"pair"`` (default): the chemistry is a property of the node pair, stable
+            with probability P and labile otherwise, drawn at preparation for every
+            slot and for every pair the candidate refresh finds later; only labile
+            pairs form or reform, so at P = 1 nothing ever forms. ``"any"``: every
+            perimeter pair may form a labile bond whatever P.
         loading: ``"free"``, ``"stress"`` (edge forces :math:`\\pm\\sigma H_0` shared
             by the edge nodes) or ``"velocity"`` (right edge fixed, left edge moved at
             ``-2V`` in :math:`\\Delta/\\tau`, V in :math:`d/\\tau`).
@@ -72,6 +79,7 @@ class Model:
     scheme: str = "exact"
     reform_law: str = "published"
     excluded_volume: bool = False
+    chemistry: str = "pair"
     loading: str = "free"
     refresh_every: int = 1
     skin: float = 0.2
@@ -91,6 +99,7 @@ class Model:
             raise ValueError(
                 f"reform_law must be one of {kinetics.REFORM_LAWS}, got {self.reform_law!r}"
             )
+        chemistry_lib.validate_chemistry(self.chemistry)
         if self.loading not in LOADINGS:
             raise ValueError(f"loading must be one of {LOADINGS}, got {self.loading!r}")
         if not (isinstance(self.refresh_every, int) and self.refresh_every >= 1):
@@ -172,6 +181,12 @@ class Model:
         return positions.at[clamped].set(
             reference[clamped] + params.speed * t * jnp.asarray(vel, positions.dtype))
 
+    def new_pair_labile(self, state: NetworkState, params: Params):
+        """Types of the pairs the candidate refresh inserts into this realisation's table
+        (``chemistry.new_pair_labile``; ``None``: all labile)."""
+        return chemistry_lib.new_pair_labile(self.chemistry, state.key, params.P,
+                                             self.topology.n_perimeter, state.positions.dtype)
+
     def energy(self, positions, bonds: BondTable, params: Params):
         """Total energy: network plus the potential of the constant edge forces."""
         e = potentials.network_energy(positions, bonds, params, self.excluded_volume)
@@ -250,7 +265,8 @@ def make_step(model: Model, replay: bool = False, batch_axis: str | None = None)
         if refreshing:
             bonds, neighbours, refreshed_at, err = candidates.refresh_if_moved(
                 bonds, neighbours, refreshed_at, state.positions, state.notch,
-                params.r_cut + model.skin, model.skin, refresh_now, batch_axis, frozen)
+                params.r_cut + model.skin, model.skin, refresh_now, batch_axis, frozen,
+                model.new_pair_labile(state, params))
         geometry = potentials.slot_components(state.positions, bonds)  # shared with k1
         if replay:
             bonds = bonds.replace(weight=weight.astype(bonds.weight.dtype),
@@ -261,6 +277,7 @@ def make_step(model: Model, replay: bool = False, batch_axis: str | None = None)
             bonds, kerr = kinetics.kinetics_step(
                 bonds, r, u, params, inter_valence=inter_valence, scheme=model.scheme,
                 reform_law=model.reform_law, reform=model.reform, batch_axis=batch_axis,
+                priority=kinetics.formation_priority(state.key, state.step, r.shape[0]),
             )
             err = err | kerr
         t = state.step.astype(state.positions.dtype) * params.dt

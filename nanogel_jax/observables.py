@@ -109,21 +109,48 @@ def stable_fraction(model, state, params):
     return c["stable"] / jnp.maximum(c["total"], 1)
 
 
-def labile_capacity(topology, n_stable):
-    r"""Most labile bonds the perimeter nodes permit, :math:`N_{labile}^{max}`.
+def labile_capacity(model, state, params, n_stable):
+    r"""Most labile bonds the valence cap permits, :math:`N_{labile}^{max}`.
+
+    Reading ``chemistry="any"`` (every pair may form a labile bond):
 
     .. math:: N_{labile}^{max} = \lfloor N_p\, v_{inter} / 2 \rfloor - N_{stable}
 
     every perimeter node holds at most ``inter_valence`` inter-unit bonds, each bond
-    uses two of them, and each stable bond takes one of those places.
+    uses two of them, and each stable bond takes one of those places. Reading
+    ``"pair"`` (only labile-typed pairs form), per perimeter node :math:`n` with
+    :math:`S_n` connected stable bonds and :math:`L_n` labile-typed pairs closer than
+    :math:`r_c`:
+
+    .. math:: N_{labile}^{max} = \Bigl\lfloor \tfrac12 \sum_n
+              \min(v_{inter} - S_n,\, L_n) \Bigr\rfloor
+
+    (a labile bond takes a free place and a labile pair at each end; this bound is
+    reached when the labile pairs can all be matched, and it grows as the sample
+    rearranges and brings new labile pairs within reach).
     """
-    return topology.n_perimeter * topology.inter_valence // 2 - n_stable
+    t = model.topology
+    if model.chemistry == "any":
+        return t.n_perimeter * t.inter_valence // 2 - n_stable
+    bonds = state.bonds
+    r = potentials.slot_components(state.positions, bonds)[2]
+    conn = bonds.connected()
+    stable = jnp.concatenate([(conn & ~bonds.labile).astype(jnp.int32), jnp.zeros(1, jnp.int32)])
+    pairs = jnp.concatenate([(bonds.occupied & bonds.labile & (r < params.r_cut))
+                             .astype(jnp.int32), jnp.zeros(1, jnp.int32)])
+    per_node = [(potentials.take(stable, bonds.incident[m]), potentials.take(pairs,
+                                                                            bonds.incident[m]))
+                for m in range(bonds.incident_capacity)]
+    S = sum(a for a, _ in per_node)
+    L = sum(b for _, b in per_node)
+    return jnp.sum(jnp.maximum(jnp.minimum(t.inter_valence - S, L), 0)) // 2
 
 
 def labile_saturation(model, state, params):
-    r"""Labile saturation :math:`s = N_{labile} / N_{labile}^{max}` (see ``labile_capacity``)."""
+    r"""Labile saturation :math:`s = N_{labile} / N_{labile}^{max}` (see ``labile_capacity``;
+    0 where nothing labile may form)."""
     c = bond_counts(state.bonds)
-    return c["labile"] / labile_capacity(model.topology, c["stable"])
+    return c["labile"] / jnp.maximum(labile_capacity(model, state, params, c["stable"]), 1)
 
 
 OBSERVABLES.update({

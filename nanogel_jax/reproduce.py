@@ -196,7 +196,7 @@ def preparation_stats(args) -> int:
     per_P = {}
     for P in Ps:
         p = params.replace(P=P)
-        state = finish_preparation(free, equilibrated, p, notch)
+        state = finish_preparation(model, equilibrated, p, notch)
         counts = {k: np.asarray(v) for k, v in bond_counts(state.bonds).items()}
         obs = observable(("labile_saturation", "stable_fraction", "fractured"))
         per_member = {k: np.asarray(jax.vmap(lambda st, f=f: f(model, st, p))(state))

@@ -237,13 +237,16 @@ def score_step(model: Model, positions_gradient: bool = True,
         if refreshing:  # as in model.make_step: refresh, then the kinetics
             bonds, neighbours, refreshed_at, err = candidates.refresh_if_moved(
                 bonds, neighbours, refreshed_at, state.positions, state.notch,
-                params.r_cut + model.skin, model.skin, refresh_now, batch_axis)
+                params.r_cut + model.skin, model.skin, refresh_now, batch_axis,
+                labile_of=model.new_pair_labile(state, params))
         _, r = potentials.slot_vectors(state.positions, bonds)
         sg = jax.lax.stop_gradient
         u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)
         drawn, kerr = kinetics.kinetics_step(bonds, sg(r), u, sg(params), inter_valence=valence,
                                              scheme=model.scheme, reform_law=model.reform_law,
-                                             reform=model.reform)
+                                             reform=model.reform,
+                                             priority=kinetics.formation_priority(
+                                                 state.key, state.step, r.shape[0]))
         lp = event_log_prob(bonds, r if positions_gradient else sg(r), u, params, model.scheme,
                             model.reform_law, model.reform)
         mid = state.replace(bonds=bonds, neighbours=neighbours, refreshed_at=refreshed_at)

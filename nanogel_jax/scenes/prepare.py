@@ -5,8 +5,11 @@ r"""Sample preparation (MODEL.md s.3): equilibrate, assign stable/labile, notch.
 2. Equilibrate for ``n_equilibrate`` steps with the full kinetics (rupture and reform)
    and no load: the most stressed bonds break. Default: 100 steps for samples of at
    most 50 units (the smallest, 5x10), 1000 otherwise.
-3. Every surviving bond becomes stable with probability ``params.P`` (step 2), drawn
-   from the realisation's key; broken bonds and candidates stay labile.
+3. Step 2, the types (``nanogel_jax/chemistry.py``). Under ``Model.chemistry="pair"``
+   (default) every slot, connected, broken or candidate, is stable with probability
+   ``params.P``, from a draw of the pair itself; under ``"any"`` every surviving bond
+   becomes stable with probability ``params.P`` and broken bonds and candidates stay
+   labile. The equilibration before it runs with every pair labile (as ``"any"``).
 4. Optionally notch (default: on for samples of more than 50 units): remove the bonds
    between two neighbouring units of the bottom row at a random column and forbid them
    to reform.
@@ -20,7 +23,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .. import candidates, simulate
+from .. import candidates, chemistry, simulate
 from ..model import Model
 from ..params import Params
 from ..state import NetworkState
@@ -41,11 +44,14 @@ def default_notch(model: Model) -> bool:
 
 
 def unloaded(model: Model) -> Model:
-    """The model's unloaded twin (``loading="free"``), made once per model and cached, so
-    preparing realisations of a loaded model compiles the equilibration only once."""
-    if model.loading == "free":
+    """The model of the equilibration: unloaded (``loading="free"``) and with every pair
+    labile (``chemistry="any"``: the types are drawn only after it). Made once per model
+    and cached, so preparing realisations of a loaded model compiles the equilibration
+    only once."""
+    if model.loading == "free" and model.chemistry == "any":
         return model
-    return model.__dict__.setdefault("_unloaded_twin", model.replace(loading="free"))
+    return model.__dict__.setdefault("_unloaded_twin",
+                                     model.replace(loading="free", chemistry="any"))
 
 
 def prepare(
@@ -58,26 +64,27 @@ def prepare(
 ) -> NetworkState:
     """Prepare one realisation or a batch (see the module docstring); returns the state
     at step 0 of the loading phase."""
-    model = unloaded(model)
     n_eq = default_equilibration_steps(model) if n_equilibrate is None else n_equilibrate
     notch = default_notch(model) if notch is None else bool(notch)
     if n_eq:
-        state, _ = simulate.run(model, state, params, n_eq, **run_options)
+        state, _ = simulate.run(unloaded(model), state, params, n_eq, **run_options)
     return finish_preparation(model, state, params, notch)
 
 
 def finish_preparation(model: Model, state: NetworkState, params: Params, notch: bool):
-    """Assign types, notch, and reset the counter/reference for the loading phase."""
+    """Assign types (``model.chemistry``), notch, and reset the counter/reference for the
+    loading phase."""
     cols = model.topology.cols
     batched = jnp.ndim(state.step) == 1
 
     def finish(st: NetworkState, P):
         bonds = st.bonds
         key = jax.random.fold_in(st.key, _ASSIGN_STREAM)
+        load_key = jax.random.fold_in(st.key, _LOAD_STREAM)
         k_type, k_notch = jax.random.split(key)
         draw = jax.random.uniform(k_type, bonds.weight.shape, bonds.weight.dtype)
-        stable = bonds.connected() & (draw < P)
-        bonds = bonds.replace(labile=bonds.labile & ~stable)
+        bonds = bonds.replace(labile=chemistry.assign_types(
+            model.chemistry, bonds, load_key, P, model.topology.n_perimeter, draw))
         notch_units = jnp.array([-1, -1], jnp.int32)
         if notch and cols > 1:
             c = jax.random.randint(k_notch, (), 0, cols - 1, dtype=jnp.int32)
@@ -85,11 +92,11 @@ def finish_preparation(model: Model, state: NetworkState, params: Params, notch:
             bonds = candidates.remove_unit_pair(bonds, c, c + 1)
         return st.replace(
             bonds=bonds, notch=notch_units, step=jnp.zeros_like(st.step),
-            reference=st.positions, key=jax.random.fold_in(st.key, _LOAD_STREAM),
+            reference=st.positions, key=load_key,
         )
 
     P = params.P
-    key = ("finish_preparation", notch, batched, jnp.ndim(P) > 0)
+    key = ("finish_preparation", model.chemistry, notch, batched, jnp.ndim(P) > 0)
     cache = model.__dict__.setdefault("_chunk_cache", {})
     if key not in cache:
         fn = jax.vmap(finish, in_axes=(0, 0 if jnp.ndim(P) else None)) if batched else finish

@@ -40,7 +40,11 @@ import numpy as np
 from .. import simulate
 from ..model import Model
 from ..params import Params
+from ..units import stress_from_model
 
+# Stress-valued entries of :func:`summarise` (sigma/kappa in the model's reading).
+STRESS_SUMMARIES = ("stress_mean", "stress_std", "drag_stress_mean", "drag_stress_std",
+                    "peak_stress", "drag_at_peak")
 RECORDED = ("strain", "stress", "drag_stress", "n_total", "n_stable", "n_labile",
             "stable_fraction", "labile_saturation", "fractured")
 
@@ -105,7 +109,7 @@ def fracture_strain(strain, fractured, confirm_strain: float):
 
 
 def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch(),
-                progress=False, snapshot_member: int | None = 0):
+                progress=False, snapshot_member: int | None = 0, start=None, on_chunk=None):
     """Pull a batch of prepared realisations at ``params.speed`` until all have fractured.
 
     Args:
@@ -116,6 +120,10 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         progress: ``True`` for a tqdm bar over chunks, or a tqdm instance to update.
 
         snapshot_member: keep this member's state at every chunk end (for snapshots).
+        start: ``(records, steps done)`` of an interrupted pull whose ``state`` this is
+            (its checkpoint), to continue it with the numbers of an uninterrupted pull.
+        on_chunk: ``on_chunk(state, records, steps done)`` after every chunk (to write a
+            checkpoint); ``records`` is the list of per-chunk record dicts so far.
 
     Returns:
         ``(state, records, snapshots)``: records maps each name of :data:`RECORDED` to
@@ -138,15 +146,19 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         from tqdm.auto import tqdm
 
         bar = tqdm(total=total, unit="step", desc=f"stretch V={speed:g}")
-    parts: list[dict] = []
+    parts: list[dict] = [] if start is None else list(start[0])
     snapshots = []
-    done = 0
+    done = 0 if start is None else int(start[1])
+    if bar:
+        bar.update(done)
     while done < total:
         n = min(chunk, total - done)
         state, traj = simulate.run(model, state, params, n, record_every=rec,
                                    observables=RECORDED, progress=bar or False)
         parts.append(traj.records)
         done += n
+        if on_chunk is not None:
+            on_chunk(state, parts, done)
         if snapshot_member is not None:
             member = jax.tree_util.tree_map(lambda x: np.asarray(x[snapshot_member]), state)
             snapshots.append((done // rec, member))
@@ -191,3 +203,11 @@ def summarise(records) -> dict:
     i_peak = np.asarray(records["stress"], float).argmax(axis=1)
     out["drag_at_peak"] = np.asarray(records["drag_stress"], float)[np.arange(len(peak)), i_peak]
     return out
+
+
+def summary_in_units(summary: dict, units: str, params: Params) -> dict:
+    r"""``summary`` with its :data:`STRESS_SUMMARIES` in the reading ``units``:
+    :math:`\sigma/\kappa_{bond} = (\sigma/\kappa)\,\kappa/\kappa_{inter}` for ``"bond"``
+    (:mod:`nanogel_jax.units`); ``"intra"`` returns the same values."""
+    return {k: stress_from_model(v, units, params) if k in STRESS_SUMMARIES else v
+            for k, v in summary.items()}

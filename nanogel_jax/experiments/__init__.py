@@ -1,0 +1,3 @@
+"""Experiments as data: frozen configurations run by library functions that write
+resumable run folders (``pull.PairedPull`` / ``pull.run_pull``; the plans of
+``readings``)."""

@@ -1,0 +1,220 @@
+r"""A paired constant-velocity pull as data: :class:`PairedPull`, run by :func:`run_pull`.
+
+One experiment pulls the same prepared realisations (seeds) at every stable fraction
+P in one batch (member ``k = i_P * n_seeds + i_seed``), so the P compare seed by seed.
+Preparation always uses the default integrator (RK4, :math:`\Delta t = 0.01\tau`, float32)
+and the experiment's chemistry; only the pull uses ``integrator``/``dt``, so two
+experiments that differ only there start from identical networks and the same draws.
+
+A speed is stated in the experiment's units reading (``nanogel_jax/units.py``) and
+converted to :math:`d/\tau` before anything runs; reported stresses are converted back.
+
+The run folder holds ``experiment.json`` (the configuration), ``checkpoint.npz`` (the
+batch state and the records so far, rewritten after every chunk: an interrupted run
+resumes from its last chunk with the numbers of an uninterrupted one) and, once
+finished, ``result.json`` and ``records.npz``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import io, units
+from ..model import init_state, make_model, stack_states
+from ..params import Params, validate
+from ..scenes.prepare import prepare
+from ..scenes.stretch import RECORDED, Stretch, run_stretch, summarise
+
+CONFIG = "experiment.json"
+CHECKPOINT = "checkpoint.npz"
+
+
+@dataclasses.dataclass(frozen=True)
+class PairedPull:
+    """A paired stretch of ``rows x cols`` samples (see the module docstring).
+
+    Attributes:
+        speed: pulling speed V in ``units`` (``d/tau`` or ``d/tau_bond``).
+        params: extra :class:`~nanogel_jax.Params` values, ``(("name", value), ...)``,
+            of the pull (not of the preparation).
+    """
+
+    rows: int
+    cols: int
+    speed: float
+    units: str = "intra"
+    chemistry: str = "pair"
+    P: tuple[float, ...] = (0.8, 1.0)
+    seeds: tuple[int, ...] = tuple(range(8))
+    integrator: str = "rk4"
+    dt: float = 0.01
+    max_strain: float = 0.6
+    record_strain: float = 0.002
+    confirm_strain: float = 0.01
+    params: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self):
+        units.validate_units(self.units)
+        if not self.speed > 0:
+            raise ValueError(f"speed must be > 0, got {self.speed}")
+        if len(set(self.P)) != len(self.P) or not self.P:
+            raise ValueError(f"P must be distinct values, got {self.P}")
+        validate(self.pull_params(0.8))
+
+    def pull_params(self, P) -> Params:
+        base = Params(**dict(self.params))
+        return base.replace(P=P, dt=self.dt, speed=units.speed_to_model(self.speed,
+                                                                        self.units, base))
+
+    @property
+    def model_speed(self) -> float:
+        """V in the model's :math:`d/\\tau`."""
+        return float(self.pull_params(0.8).speed)
+
+    def stretch(self) -> Stretch:
+        return Stretch(max_strain=self.max_strain, record_strain=self.record_strain,
+                       confirm_strain=self.confirm_strain)
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def _members(exp: PairedPull):
+    return [(P, s) for P in exp.P for s in exp.seeds]
+
+
+def _prepared(exp: PairedPull):
+    """The batch prepared with the default integrator and the experiment's chemistry."""
+    model = make_model(exp.rows, exp.cols, loading="velocity", chemistry=exp.chemistry)
+    members = _members(exp)
+    P = jnp.asarray([p for p, _ in members], jnp.float32)
+    state = stack_states([init_state(model, s) for _, s in members])
+    return prepare(model, state, Params(P=P))
+
+
+def _save_checkpoint(folder: Path, state, parts: list[dict], done: int):
+    leaves = jax.tree_util.tree_leaves(state)
+    records = {f"rec_{k}": np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
+    io.write_npz(folder / CHECKPOINT, done=done, n_parts=len(parts),
+                 **{f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}, **records)
+
+
+def _load_checkpoint(folder: Path, template):
+    with np.load(folder / CHECKPOINT) as data:
+        n = len(jax.tree_util.tree_leaves(template))
+        leaves = [jnp.asarray(data[f"leaf_{i}"]) for i in range(n)]
+        parts = [{k: data[f"rec_{k}"] for k in RECORDED}]
+        done = int(data["done"])
+    state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves)
+    return state, parts, done
+
+
+def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dict:
+    """Run (or resume, or reread when finished) ``exp`` in ``folder``; returns the result."""
+    folder = Path(folder)
+    if (folder / io.RESULT).exists():
+        return io.read_json(folder / io.RESULT)
+    folder.mkdir(parents=True, exist_ok=True)
+    if (folder / CONFIG).exists():
+        if io.read_json(folder / CONFIG) != exp.to_dict():
+            raise io.RunFolderError(f"{folder} holds another experiment ({CONFIG} differs)")
+    else:
+        io.write_json(folder / CONFIG, exp.to_dict())
+    members = _members(exp)
+    P = jnp.asarray([p for p, _ in members], jnp.float32)
+    params = exp.pull_params(P)
+    model = make_model(exp.rows, exp.cols, loading="velocity", chemistry=exp.chemistry,
+                       integrator=exp.integrator)
+    t0 = time.perf_counter()
+    if (folder / CHECKPOINT).exists():
+        template = stack_states([init_state(model, s) for _, s in members])
+        start = _load_checkpoint(folder, template)
+        wall0 = float(io.read_json(folder / "wall.json")["wall_s"])
+    else:
+        start = None
+        wall0 = 0.0
+
+    def on_chunk(state, parts, done):
+        _save_checkpoint(folder, state, parts, done)
+        io.write_json(folder / "wall.json", {"wall_s": wall0 + time.perf_counter() - t0})
+
+    state = _prepared(exp) if start is None else start[0]
+    _, records, _ = run_stretch(model, state, params, exp.stretch(), progress=progress,
+                                snapshot_member=None, start=start[1:] if start else None,
+                                on_chunk=on_chunk)
+    wall = wall0 + time.perf_counter() - t0
+    result = summarise_pull(exp, records, wall)
+    io.write_npz(folder / "records.npz", **records)
+    io.write_json(folder / io.RESULT, result)
+    return result
+
+
+def _mean_sem(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return float("nan"), float("nan")
+    return float(x.mean()), (float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1
+                             else float("nan"))
+
+
+def summarise_pull(exp: PairedPull, records: dict, wall_s: float) -> dict:
+    """Per-P summaries, the paired difference of the first two P, all in ``exp.units``."""
+    base = Params(**dict(exp.params))
+    n = len(exp.seeds)
+    per_P = {}
+    eps_censored = {}
+    for k, P in enumerate(exp.P):
+        sl = slice(k * n, (k + 1) * n)
+        rec = {name: np.asarray(v)[sl] for name, v in records.items()}
+        s = summarise(rec)
+        strain = np.asarray(rec["strain"], float)
+        stress = np.asarray(rec["stress"], float)
+        i_peak = stress.argmax(axis=1)
+        eps_b = np.asarray(s["fracture_strain"], float)
+        eps_censored[P] = np.where(np.isfinite(eps_b), eps_b, strain[:, -1])
+        yield_strain = strain[np.arange(n), i_peak]
+        per_P[f"{P:g}"] = {
+            "fracture_strain": eps_b.tolist(),
+            "n_fractured": int(s["n_fractured"]),
+            "fracture_strain_mean_sem": _mean_sem(eps_b),
+            "fracture_strain_censored_mean_sem": _mean_sem(eps_censored[P]),
+            "peak_stress": units.stress_from_model(s["peak_stress"], exp.units, base).tolist(),
+            "peak_stress_mean_sem": _mean_sem(units.stress_from_model(s["peak_stress"],
+                                                                      exp.units, base)),
+            "drag_at_peak_mean": float(np.mean(units.stress_from_model(
+                s["drag_at_peak"], exp.units, base))),
+            "yield_strain": yield_strain.tolist(),
+            "yield_strain_mean_sem": _mean_sem(yield_strain),
+            "n_total_start_end": [float(np.mean(rec["n_total"][:, 0])),
+                                  float(np.mean(rec["n_total"][:, -1]))],
+            "P_start_end": [float(np.mean(rec["stable_fraction"][:, 0])),
+                            float(np.mean(rec["stable_fraction"][:, -1]))],
+            "saturation_start_max": [float(np.mean(rec["labile_saturation"][:, 0])),
+                                     float(np.mean(rec["labile_saturation"].max(axis=1)))],
+            "strain_end": float(strain[:, -1].max()),
+        }
+    out = {"experiment": exp.to_dict(), "model_speed_d_per_tau": exp.model_speed,
+           "units": exp.units, "units_labels": units.labels(exp.units),
+           "units_factors": units.factors(exp.units, base),
+           "integrator": f"{exp.integrator} dt={exp.dt:g} float32", "wall_s": wall_s,
+           "versions": io.versions(), "per_P": per_P}
+    if len(exp.P) >= 2:
+        a, b = exp.P[0], exp.P[1]
+        d = eps_censored[a] - eps_censored[b]
+        out["paired"] = {"P": [a, b], "difference_censored": d.tolist(),
+                         "mean": float(d.mean()),
+                         "sem": float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else
+                         float("nan"),
+                         "positive": int((d > 0).sum()), "n": int(d.size)}
+        out["paired"]["z"] = out["paired"]["mean"] / out["paired"]["sem"] if \
+            out["paired"]["sem"] > 0 else float("nan")
+    return out

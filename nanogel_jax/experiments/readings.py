@@ -1,0 +1,158 @@
+r"""The open readings of the model put to the publication's experiments.
+
+Plans (lists of :class:`~nanogel_jax.experiments.pull.PairedPull`, each into its own
+folder under ``--out``, default ``runs/readings``):
+
+* ``validation``: the fast setting (explicit Euler, :math:`\Delta t = 0.04\tau`, float32)
+  against the default (RK4, :math:`\Delta t = 0.01\tau`) on 8x10 samples at
+  V = 3e-4 and 1.67e-4 d/tau, 8 paired seeds, P = 0.8 and 1. Criteria: the 95% interval
+  of the relative difference of the mean fracture strain (paired by seed) inside
+  +-5%, and the mean stress below the yield strain within 2% of the peak stress.
+* ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
+  reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
+  chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
+  where the budget allows; the ``bond`` reading's pulls use the fast setting where the
+  validation passed at that speed.
+
+Usage::
+
+    python -m nanogel_jax.experiments.readings run validation [--only NAME]
+    python -m nanogel_jax.experiments.readings report
+
+Every pull resumes from its last chunk when rerun.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import io
+from .pull import PairedPull, run_pull
+
+FAST = {"integrator": "euler", "dt": 0.04}
+DEFAULT = {"integrator": "rk4", "dt": 0.01}
+VALIDATION_SPEEDS = (3e-4, 1.67e-4)
+
+
+def _tag(setting):
+    return f"{setting['integrator']}{setting['dt']:g}"
+
+
+def plans() -> dict[str, dict[str, PairedPull]]:
+    validation = {}
+    for setting in (FAST, DEFAULT):
+        for v in VALIDATION_SPEEDS:
+            validation[f"8x10_V{v:g}_{_tag(setting)}"] = PairedPull(
+                8, 10, v, max_strain=0.45, **setting)
+    headline = {}
+    for units in ("intra", "bond"):
+        setting = DEFAULT if units == "intra" else FAST
+        for chemistry in ("pair", "any"):
+            headline[f"12x15_V1e-3{units}_{chemistry}_{_tag(setting)}"] = PairedPull(
+                12, 15, 1e-3, units=units, chemistry=chemistry, max_strain=0.6, **setting)
+    return {"validation": validation, "headline": headline}
+
+
+def _relative_difference(fast, ref):
+    """Mean of ``fast`` over mean of ``ref`` minus 1, with a 95% interval from the paired
+    per-seed differences (delta method; Student t)."""
+    from scipy import stats
+
+    fast, ref = np.asarray(fast, float), np.asarray(ref, float)
+    ok = np.isfinite(fast) & np.isfinite(ref)
+    fast, ref = fast[ok], ref[ok]
+    n = fast.size
+    if n < 2:
+        return float("nan"), (float("nan"), float("nan")), n
+    m = ref.mean()
+    rel = fast.mean() / m - 1.0
+    d = (fast - ref) / m
+    half = stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n)
+    return float(rel), (float(rel - half), float(rel + half)), n
+
+
+def validation_table(folder: Path) -> list[dict]:
+    """One row per speed and P: the fast setting against the default."""
+    rows = []
+    for v in VALIDATION_SPEEDS:
+        fast, ref = (folder / f"8x10_V{v:g}_{_tag(s)}" for s in (FAST, DEFAULT))
+        if not ((fast / io.RESULT).exists() and (ref / io.RESULT).exists()):
+            continue
+        rf, rr = io.read_json(fast / io.RESULT), io.read_json(ref / io.RESULT)
+        with np.load(fast / "records.npz") as a, np.load(ref / "records.npz") as b:
+            sa, sb, ea = a["stress"], b["stress"], a["strain"]
+        n_seeds = len(rf["experiment"]["seeds"])
+        for k, P in enumerate(rf["experiment"]["P"]):
+            eps_f = rf["per_P"][f"{P:g}"]["fracture_strain"]
+            eps_r = rr["per_P"][f"{P:g}"]["fracture_strain"]
+            rel, ci, n = _relative_difference(eps_f, eps_r)
+            sl = slice(k * n_seeds, (k + 1) * n_seeds)
+            y = float(np.nanmin(rr["per_P"][f"{P:g}"]["yield_strain"]))
+            m = min(sa.shape[1], sb.shape[1])
+            below = np.asarray(ea)[sl, :m].mean(axis=0) < y
+            mean_a, mean_b = sa[sl, :m].mean(axis=0), sb[sl, :m].mean(axis=0)
+            peak = float(np.max(mean_b))
+            stress_err = float(np.max(np.abs(mean_a - mean_b)[below]) / peak) if below.any() \
+                else float("nan")
+            rows.append({"V": v, "P": P, "n_paired": n, "eps_b_fast": _mean(eps_f),
+                         "eps_b_default": _mean(eps_r), "relative_difference": rel,
+                         "ci95": ci, "stress_error_below_yield": stress_err,
+                         "passes": bool(abs(ci[0]) <= 0.05 and abs(ci[1]) <= 0.05
+                                        and stress_err <= 0.02),
+                         "wall_s": [rf["wall_s"], rr["wall_s"]]})
+    return rows
+
+
+def _mean(x):
+    x = np.asarray(x, float)
+    return float(np.nanmean(x)) if np.isfinite(x).any() else float("nan")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m nanogel_jax.experiments.readings",
+                                 description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run (or resume) a plan's pulls")
+    r.add_argument("plan", choices=sorted(plans()))
+    r.add_argument("--only", action="append", help="run only these names (repeatable)")
+    r.add_argument("--out", default="runs/readings")
+    r.add_argument("--progress", action="store_true")
+    s = sub.add_parser("report", help="print the finished pulls and the validation table")
+    s.add_argument("--out", default="runs/readings")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    if args.command == "run":
+        todo = plans()[args.plan]
+        unknown = set(args.only or ()) - set(todo)
+        if unknown:
+            raise SystemExit(f"--only: unknown names {sorted(unknown)}; plan {args.plan!r} "
+                             f"has {sorted(todo)}")
+        for name, exp in todo.items():
+            if args.only and name not in args.only:
+                continue
+            res = run_pull(exp, out / name, progress=args.progress)
+            print(f"{name}: {res['integrator']}, wall {res['wall_s']:.0f} s, paired "
+                  f"{res['paired']['mean']:+.4f} +- {res['paired']['sem']:.4f}", flush=True)
+        return 0
+    for name in sorted(p.name for p in out.iterdir() if (p / io.RESULT).exists()):
+        res = io.read_json(out / name / io.RESULT)
+        cells = ", ".join(f"P={P}: eps_b {v['fracture_strain_censored_mean_sem'][0]:.3f} +- "
+                          f"{v['fracture_strain_censored_mean_sem'][1]:.3f} "
+                          f"({v['n_fractured']}/{len(v['fracture_strain'])}), peak "
+                          f"{v['peak_stress_mean_sem'][0]:.4f}"
+                          for P, v in res["per_P"].items())
+        pd = res["paired"]
+        print(f"{name} [{res['integrator']}, {res['wall_s']:.0f} s]: {cells}; paired "
+              f"{pd['mean']:+.4f} +- {pd['sem']:.4f} (z {pd['z']:.1f}, {pd['positive']}/"
+              f"{pd['n']} positive)")
+    for row in validation_table(out):
+        print(row)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -27,8 +27,8 @@ _PARAM_HELP = {
     "mobility": "mobility mu",
     "dt": "time step (tau)",
     "P": "stable fraction assigned at preparation",
-    "stress": "applied tensile stress sigma/kappa",
-    "speed": "pulling speed V (d/tau, d = 2 Delta)",
+    "stress": "applied tensile stress sigma/kappa (sigma/kappa_bond with --units bond)",
+    "speed": "pulling speed V (d/tau, d = 2 Delta; d/tau_bond with --units bond)",
 }
 
 
@@ -54,6 +54,10 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -
     g.add_argument("--reform-law", choices=("published", "consistent"), default="published")
     g.add_argument("--excluded-volume", action="store_true",
                    help="never-bonded pairs closer than r_c repel")
+    g.add_argument("--chemistry", choices=("pair", "any"), default="pair",
+                   help="which pairs may form bonds: pair = chemistry drawn per node pair "
+                   "(stable with probability P; only labile pairs form), any = every pair "
+                   "may form a labile bond whatever P")
     g.add_argument("--no-reform", action="store_true", help="broken bonds never reform")
     g.add_argument("--refresh-every", type=int, default=1, help="steps between checks of "
                    "the candidate refresh trigger (a node moved > skin/2)")
@@ -89,8 +93,9 @@ def model_and_params(args, loading: str = "free", **overrides):
         args.rows, args.cols, row_gap=args.row_gap, valence=args.valence,
         intra_counts=args.valence_counts_intra, pick_order=args.pick_order,
         integrator=args.integrator, scheme=args.scheme, reform_law=args.reform_law,
-        excluded_volume=args.excluded_volume, reform=not args.no_reform,
-        refresh_every=args.refresh_every, skin=args.skin, loading=loading, **overrides,
+        excluded_volume=args.excluded_volume, chemistry=args.chemistry,
+        reform=not args.no_reform, refresh_every=args.refresh_every, skin=args.skin,
+        loading=loading, **overrides,
     )
     return model, params
 
@@ -158,10 +163,18 @@ def _draw(args) -> int:
     return 0
 
 
+# Options a manifest leaves out at these values: a run folder whose manifest lacks them
+# ran with these values (every pair could form a labile bond; the model's units), so it
+# resumes with them and refuses any other.
+IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra"}
+
+
 def vars_for_manifest(args) -> dict:
-    """The options that define a run (for the run folder's manifest and --resume)."""
+    """The options that define a run (for the run folder's manifest and --resume);
+    those of :data:`IMPLICIT_OPTIONS` only where they differ from its values."""
     return {k: v for k, v in vars(args).items()
-            if k not in ("func", "out", "resume", "command", "progress")}
+            if k not in ("func", "out", "resume", "command", "progress")
+            and not (k in IMPLICIT_OPTIONS and v == IMPLICIT_OPTIONS[k])}
 
 
 def register(sub) -> None:

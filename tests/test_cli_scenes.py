@@ -73,3 +73,49 @@ def test_resume_after_a_kill_gives_identical_numbers(tmp_path, monkeypatch):
     assert main([*WEIBULL, "--out", str(cut), "--resume"]) == 0
     assert _numbers(cut) == _numbers(whole)
     assert (cut / "weibull.png").exists()
+
+
+STRETCH = ["stretch", "--rows", "2", "--cols", "3", "--n-equilibrate", "0", "--no-progress",
+           "--P", "1.0", "--seeds", "2", "--record-strain", "0.005", "--max-strain", "0.3"]
+
+
+def test_stretch_in_bond_units_is_the_intra_stretch_at_the_converted_speed(tmp_path):
+    """--units bond --speed V pulls at V kappa_inter/kappa d/tau and reports stresses in
+    kappa_bond = kappa_inter: kappa/kappa_inter = 6 times the intra numbers."""
+    import numpy as np
+
+    from nanogel_jax import Params
+
+    r = Params().kappa_inter / Params().kappa
+    V = 0.3
+    bond, intra = tmp_path / "bond", tmp_path / "intra"
+    assert main([*STRETCH, "--units", "bond", "--speed", str(V), "--out", str(bond)]) == 0
+    assert main([*STRETCH, "--speed", repr(V * r), "--out", str(intra)]) == 0
+    b, i = (json.loads((f / io.RESULT).read_text()) for f in (bond, intra))
+    assert b["units"] == "bond" and i["units"] == "intra"
+    assert b["unit_labels"]["stress"] == "kappa_bond" and "kappa_bond" in b["stress_normalisation"]
+    assert b["unit_factors_to_model"] == {"speed": r, "stress": r, "time": 1 / r}
+    assert b["speed"] == V and b["params"]["speed"] == i["params"]["speed"] == V * r
+    pb, pi = b["per_P"]["1"], i["per_P"]["1"]
+    assert pb["fracture_strain"] == pi["fracture_strain"]
+    assert all(e is not None for e in pb["fracture_strain"])
+    for key in ("stress_mean", "stress_std", "drag_stress_mean", "peak_stress", "drag_at_peak"):
+        np.testing.assert_allclose(pb[key], np.asarray(pi[key]) / r, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(pb["P_of_strain"], pi["P_of_strain"])
+
+
+def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, capsys):
+    """A manifest without --units / --chemistry is a run in the intra units with every pair
+    free to form: only those values resume it."""
+    from nanogel_jax.cli import build_parser
+    from nanogel_jax.cli_core import IMPLICIT_OPTIONS, vars_for_manifest
+
+    parse = build_parser().parse_args
+    older = vars_for_manifest(parse(["stretch", *TINY, "--chemistry", "any"]))
+    assert not set(IMPLICIT_OPTIONS) & set(older)
+    new = vars_for_manifest(parse(["stretch", *TINY, "--units", "bond"]))
+    assert new["units"] == "bond" and new["chemistry"] == "pair"
+    out = tmp_path / "run"
+    io.open_run_folder(out, "stretch", older)
+    assert main(["stretch", *TINY, "--out", str(out), "--resume"]) == 2
+    _one_error_line(capsys, "different options (chemistry)")

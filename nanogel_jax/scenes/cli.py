@@ -6,6 +6,12 @@ command and its options), ``parts/*.npz`` (every finished batch of realisations,
 as it completes, so ``--resume`` loses nothing), ``result.json`` (parameters, versions,
 seeds, the numbers), ``result.npz`` (the arrays) and PNG plots. All options are checked
 before anything is compiled or written.
+
+``--units`` picks the reading of the stated and reported speeds, stresses and times
+(:mod:`nanogel_jax.units`): the stated ones are converted to the model's reading before
+anything runs, the reported ones back into the chosen reading; ``result.json`` records
+the reading, its unit labels and the factors (model value = stated value x factor).
+``params`` in ``result.json`` are the values the model ran with (its own reading).
 """
 
 from __future__ import annotations
@@ -14,9 +20,10 @@ import argparse
 
 import numpy as np
 
-from .. import io
+from .. import io, units
 from ..cli_core import add_model_options, model_and_params, vars_for_manifest
 
+# Defaults are stated in the reading of --units (d/tau and kappa for the default "intra").
 # Pulling speed V (d/tau) of `nanogel stretch`, chosen from the measured cost (docs/scenes.md).
 DEFAULT_SPEED = 2e-3
 # Applied stresses (sigma/kappa) of `nanogel creep` / `weibull`: a probe of the 8x10 sample
@@ -46,6 +53,12 @@ def _check_params(params, **sweeps):
             raise ValueError(f"--{name} values must be distinct, got {values}")
         for v in values:
             validate(params.replace(**{name: v}))
+
+
+def _units_record(args, params) -> dict:
+    """The reading of ``--units`` for ``result.json``: name, labels, factors to the model."""
+    return {"units": args.units, "unit_labels": units.labels(args.units),
+            "unit_factors_to_model": units.factors(args.units, params)}
 
 
 def _notch(args):
@@ -82,7 +95,7 @@ def _stretch_config(args):
 
 def _stretch(args) -> int:
     from . import plots
-    from .stretch import run_stretch, summarise
+    from .stretch import run_stretch, summarise, summary_in_units
 
     model, params = model_and_params(args, loading="velocity")
     Ps = _values(args.P, [params.P])
@@ -90,6 +103,9 @@ def _stretch(args) -> int:
     _check_params(params, P=Ps)
     if not params.speed > 0:
         raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
+    speed = params.speed  # in the reading of --units
+    params = params.replace(speed=units.speed_to_model(speed, args.units, params))
+    label = units.labels(args.units)
     config = _stretch_config(args)
     folder = io.open_run_folder(args.out or "runs/stretch", "stretch", vars_for_manifest(args),
                                 resume=args.resume)
@@ -114,35 +130,38 @@ def _stretch(args) -> int:
         arrays, resumed = io.sweep_part(folder, f"P{P:g}", compute)
         if resumed and bar:
             bar.update(config.max_steps(model, float(params.speed), float(params.dt)))
-        summaries[P] = summarise(arrays)
+        summaries[P] = summary_in_units(summarise(arrays), args.units, params)
     if bar:
         bar.close()
     result = {
         "command": "stretch", "versions": io.versions(), "params": params.to_dict(),
-        "P": Ps, "seeds": {f"{P:g}": seeds_of[P] for P in Ps}, "paired": args.paired,
+        **_units_record(args, params), "P": Ps,
+        "seeds": {f"{P:g}": seeds_of[P] for P in Ps}, "paired": args.paired,
         "stress_normalisation": "x-force of the network on the fixed right-edge nodes "
-                                "(tension positive) / undeformed height H0, units kappa",
+                                f"(tension positive) / undeformed height H0, units "
+                                f"{label['stress']}",
         "N_labile_max": "floor(N_perimeter * inter_valence / 2) - N_stable",
         "fracture_strain_definition": "first strain from which the left edge stays "
                                       "disconnected from the right edge (the load-bearing "
                                       "stress is zero for good), confirmed over "
                                       f"{config.confirm_strain} strain; null: not fractured "
                                       "by max_strain",
-        "speed": float(params.speed), "record_every_steps": config.record_every(
+        "speed": float(speed), "record_every_steps": config.record_every(
             model, float(params.speed), float(params.dt)),
         "per_P": {f"{P:g}": _jsonable_summary(s) for P, s in summaries.items()},
     }
     io.write_json(folder / io.RESULT, result)
     io.write_npz(folder / "result.npz", **{f"P{P:g}_{k}": v for P, s in summaries.items()
                                            for k, v in s.items()})
-    fig = plots.stretch_figure(summaries, title=f"{model.topology.rows}x{model.topology.cols}, "
-                               f"V = {float(params.speed):g} d/tau, {args.seeds} seeds per P")
+    fig = plots.stretch_figure(summaries, units=args.units, title=f"{model.topology.rows}x"
+                               f"{model.topology.cols}, V = {float(speed):g} "
+                               f"{label['speed']}, {args.seeds} seeds per P")
     plots.save(fig, folder / "stretch.png")
     for P, s in summaries.items():
         print(f"P = {P:g}: fracture strain {s['fracture_strain_mean']:.4f} +- "
               f"{s['fracture_strain_sem']:.4f} (sem; {s['n_fractured']}/{args.seeds} "
               f"fractured); peak stress {np.mean(s['peak_stress']):.4g}, drag at peak "
-              f"{np.mean(s['drag_at_peak']):.3g}")
+              f"{np.mean(s['drag_at_peak']):.3g} ({label['stress']})")
     print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
     return 0
 
@@ -190,9 +209,12 @@ def _constant_stress(args, fit: bool) -> int:
 
     model, params = model_and_params(args, loading="stress")
     Ps = _values(args.P, [params.P])
-    sigmas = _values(args.stress, DEFAULT_STRESSES)
+    sigmas = _values(args.stress, DEFAULT_STRESSES)  # in the reading of --units
+    model_sigmas = [units.stress_to_model(s, args.units, params) for s in sigmas]
+    params = params.replace(stress=units.stress_to_model(params.stress, args.units, params))
+    label = units.labels(args.units)
     offsets = _check_seeds(args)
-    _check_params(params, P=Ps, stress=sigmas)
+    _check_params(params, P=Ps, stress=model_sigmas)
     if any(s <= 0 for s in sigmas):
         raise ValueError(f"--stress values must be > 0, got {sigmas}")
     config = Creep(horizon=args.horizon, check_every=args.check_every)
@@ -202,10 +224,10 @@ def _constant_stress(args, fit: bool) -> int:
     per_P, seeds_of = {}, {}
     for k, P in enumerate(Ps):
         broke, times = [], []
-        for i, sigma in enumerate(sigmas):
+        for i, (sigma, sigma_model) in enumerate(zip(sigmas, model_sigmas)):
             seeds = [args.seed0 + (k * len(sigmas) + i) * args.seeds + o for o in offsets]
             seeds_of[f"{P:g}/{sigma:g}"] = seeds
-            p = params.replace(P=P, stress=sigma)
+            p = params.replace(P=P, stress=sigma_model)
 
             def compute(p=p, seeds=seeds):
                 state = _prepared_batch(model, p, seeds, args)
@@ -215,11 +237,13 @@ def _constant_stress(args, fit: bool) -> int:
             if resumed and bar:
                 bar.update(config.horizon)
             broke.append(arrays["broken"])
-            times.append(arrays["fracture_time"])
+            times.append(units.time_from_model(arrays["fracture_time"], args.units, params))
         broke, times = np.asarray(broke), np.asarray(times)
         entry = {"sigma": sigmas, "n": args.seeds, "n_broken": broke.sum(axis=1),
                  "p_break": broke.mean(axis=1), "fracture_time": times}
         if fit:
+            # fitted on the stated stresses: p_b depends on sigma / sigma_b only, so
+            # sigma_b (with its interval and notes) comes out in the reading of --units
             entry["least_squares"] = weibull.fit_least_squares(sigmas, entry["p_break"])
             entry["maximum_likelihood"] = weibull.fit_maximum_likelihood(
                 sigmas, entry["n_broken"], args.seeds)
@@ -228,12 +252,13 @@ def _constant_stress(args, fit: bool) -> int:
         bar.close()
     result = {
         "command": args.command, "versions": io.versions(), "params": params.to_dict(),
-        "P": Ps, "sigma": sigmas, "seeds": seeds_of, "horizon_steps": config.horizon,
+        **_units_record(args, params), "P": Ps, "sigma": sigmas, "seeds": seeds_of,
+        "horizon_steps": config.horizon,
         "check_every_steps": config.check_every,
         "stress_normalisation": "applied total force per edge / undeformed height H0, "
-                                "units kappa",
-        "fracture_time_units": "tau (first check at which no bonded path joins the edges; "
-                               "null: not broken within the horizon)",
+                                f"units {label['stress']}",
+        "fracture_time_units": f"{label['time']} (first check at which no bonded path joins "
+                               "the edges; null: not broken within the horizon)",
         "per_P": {f"{P:g}": e for P, e in per_P.items()},
     }
     if fit:
@@ -247,7 +272,8 @@ def _constant_stress(args, fit: bool) -> int:
                  **{f"P{P:g}_{k}": np.asarray(e[k]) for P, e in per_P.items()
                     for k in ("n_broken", "p_break", "fracture_time")})
     for P, e in per_P.items():
-        print(f"P = {P:g}: p_break {np.round(e['p_break'], 3).tolist()} at sigma {sigmas}")
+        print(f"P = {P:g}: p_break {np.round(e['p_break'], 3).tolist()} at sigma {sigmas} "
+              f"({label['stress']})")
         if fit:
             for name in ("least_squares", "maximum_likelihood"):
                 f = e[name]
@@ -255,14 +281,14 @@ def _constant_stress(args, fit: bool) -> int:
                       f"m = {f['m']:.3g} {f['m_ci95']}" + (f"  ({f['note']})" if f.get("note")
                                                             else ""))
     if fit:
-        plots.save(plots.weibull_figure(per_P, title=f"{model.topology.rows}x"
-                                        f"{model.topology.cols}, horizon {config.horizon} "
+        plots.save(plots.weibull_figure(per_P, units=args.units, title=f"{model.topology.rows}"
+                                        f"x{model.topology.cols}, horizon {config.horizon} "
                                         "steps"), folder / "weibull.png")
         if len(Ps) > 1:
             sb = result["sigma_b_of_P"]
             ci = np.asarray([c if c is not None else [np.nan, np.nan]
                              for c in sb["sigma_b_ci95"]], float)
-            plots.save(plots.sigma_b_figure(Ps, sb["sigma_b"], ci[:, 0], ci[:, 1]),
+            plots.save(plots.sigma_b_figure(Ps, sb["sigma_b"], ci[:, 0], ci[:, 1], args.units),
                        folder / "sigma_b_of_P.png")
     print(f"wrote {folder / io.RESULT}")
     return 0
@@ -279,25 +305,27 @@ def _rate_sweep(args) -> int:
 
     model, params = model_and_params(args, loading="velocity")
     Ps = _values(args.P, [0.8, 1.0])
-    rates = _values(args.speed, DEFAULT_RATES)
+    rates = _values(args.speed, DEFAULT_RATES)  # in the reading of --units
+    model_rates = [units.speed_to_model(v, args.units, params) for v in rates]
+    params = params.replace(speed=units.speed_to_model(params.speed, args.units, params))
     offsets = _check_seeds(args)
-    _check_params(params, P=Ps, speed=rates)
+    _check_params(params, P=Ps, speed=model_rates)
     if any(v <= 0 for v in rates):
         raise ValueError(f"--speed values must be > 0, got {rates}")
     config = _stretch_config(args)
     folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
                                 vars_for_manifest(args), resume=args.resume)
-    total = sum(config.max_steps(model, v, float(params.dt)) for v in rates)
+    total = sum(config.max_steps(model, v, float(params.dt)) for v in model_rates)
     bar = _progress_bar(args, total, "rate-sweep")
     eps = {P: [] for P in Ps}
     seeds = {}
-    for i, V in enumerate(rates):
+    for i, (V, V_model) in enumerate(zip(rates, model_rates)):
         # one batch per speed (one horizon): every P and seed together
         member_P = [P for P in Ps for _ in offsets]
         member_seed = [args.seed0 + (i * len(Ps) + k) * args.seeds + o
                        for k in range(len(Ps)) for o in offsets]
         seeds[f"{V:g}"] = member_seed
-        p = params.replace(speed=V, P=jnp.asarray(member_P, jnp.result_type(float)))
+        p = params.replace(speed=V_model, P=jnp.asarray(member_P, jnp.result_type(float)))
 
         def compute(p=p, member_seed=member_seed):
             state = _prepared_batch(model, p, member_seed, args)
@@ -305,7 +333,7 @@ def _rate_sweep(args) -> int:
 
         arrays, resumed = io.sweep_part(folder, f"V{V:g}", compute)
         if resumed and bar:
-            bar.update(config.max_steps(model, V, float(params.dt)))
+            bar.update(config.max_steps(model, V_model, float(params.dt)))
         e = arrays["fracture_strain"].reshape(len(Ps), len(offsets))
         for k, P in enumerate(Ps):
             eps[P].append(e[k])
@@ -322,7 +350,8 @@ def _rate_sweep(args) -> int:
                      "fracture_strain_mean": mean, "fracture_strain_std": std}
     io.write_json(folder / io.RESULT, {
         "command": "rate-sweep", "versions": io.versions(), "params": params.to_dict(),
-        "P": Ps, "rate": rates, "rate_units": "d/tau (d = 2 Delta)", "seeds": seeds,
+        **_units_record(args, params), "P": Ps, "rate": rates,
+        "rate_units": f"{units.labels(args.units)['speed']} (d = 2 Delta)", "seeds": seeds,
         "fracture_strain_definition": "first strain from which the edges stay disconnected "
                                       "(confirmed over confirm_strain; null: not fractured "
                                       "by max_strain)",
@@ -330,15 +359,27 @@ def _rate_sweep(args) -> int:
     })
     io.write_npz(folder / "result.npz", rate=np.asarray(rates),
                  **{f"P{P:g}_fracture_strain": c["fracture_strain"] for P, c in curves.items()})
-    plots.save(plots.rate_figure(curves, end_strain=config.max_strain),
+    plots.save(plots.rate_figure(curves, end_strain=config.max_strain, units=args.units),
                folder / "fracture_strain_of_rate.png")
     for P, c in curves.items():
-        print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates}")
+        print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates} "
+              f"({units.labels(args.units)['speed']})")
     print(f"wrote {folder / io.RESULT}")
     return 0
 
 
 # --- parser ----------------------------------------------------------------------------
+
+
+def _units_option(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("units")
+    g.add_argument("--units", choices=units.UNITS, default="intra",
+                   help="reading of the stated and reported speeds, stresses and times "
+                   "(--speed, --stress, results): intra = kappa is the intra-unit stiffness "
+                   "(tau = 1/(mu kappa), sigma/kappa, V in d/tau); bond = kappa is the "
+                   "inter-unit bond stiffness kappa_inter (tau_bond = (kappa/kappa_inter) "
+                   "tau, sigma/kappa_bond, V in d/tau_bond); the model parameters (--dt, "
+                   "--kappa, --kT, ...) stay in the model's units")
 
 
 def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int) -> None:
@@ -380,6 +421,7 @@ def register(sub) -> None:
                        help="constant-velocity stretch: stress-strain, fracture strain, "
                        "P(eps), s(eps)")
     _common(p, sweep=("P",), seeds=8)
+    _units_option(p)
     _stretch_options(p)
     p.add_argument("--paired", action="store_true",
                    help="the same seeds for every P (paired comparison over realisations)")
@@ -391,6 +433,7 @@ def register(sub) -> None:
         p = sub.add_parser(name, formatter_class=Formatter,
                            help=f"constant stress over a horizon: {what}")
         _common(p, sweep=("P", "stress"), seeds=8)
+        _units_option(p)
         g = p.add_argument_group("constant stress")
         g.add_argument("--horizon", type=int, default=d.horizon,
                        help="steps under load per realisation")
@@ -398,12 +441,14 @@ def register(sub) -> None:
                        help="steps between fracture checks")
         p.set_defaults(func=func)
         p.description = (f"stress values default to {list(DEFAULT_STRESSES)} (sigma = "
-                         "applied edge force / H0, units kappa)")
+                         "applied edge force / H0, units kappa, or kappa_bond with --units "
+                         "bond)")
 
     p = sub.add_parser("rate-sweep", formatter_class=Formatter,
                        help="fracture strain versus pulling speed for several P")
     _common(p, sweep=("P", "speed"), seeds=4)
+    _units_option(p)
     _stretch_options(p)
     p.set_defaults(func=_rate_sweep)
-    p.description = (f"speeds default to {list(DEFAULT_RATES)} d/tau, P to [0.8, 1.0]; one "
-                     "batch (one horizon) per speed")
+    p.description = (f"speeds default to {list(DEFAULT_RATES)} d/tau (d/tau_bond with --units "
+                     "bond), P to [0.8, 1.0]; one batch (one horizon) per speed")

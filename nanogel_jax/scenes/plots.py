@@ -3,7 +3,8 @@ the Weibull probability plot with its fits, :math:`\sigma_b(P)`, :math:`\varepsi
 network snapshots before, during and after fracture.
 
 Every stress axis states the normalisation: right-edge network force / :math:`H_0`, in
-units of :math:`\kappa`.
+units of :math:`\kappa` or, with ``units="bond"``, of :math:`\kappa_{bond}`; speeds are in
+:math:`d/\tau` or :math:`d/\tau_{bond}` (:mod:`nanogel_jax.units`).
 """
 
 from __future__ import annotations
@@ -12,14 +13,15 @@ import numpy as np
 
 from ..analysis.weibull import weibull_cdf
 from ..plotting import _agg, draw_sample, save
+from ..units import labels
 
-STRESS_LABEL = r"$\sigma$ = right-edge force / $H_0$  [$\kappa$]"
 
-
-def stretch_figure(summaries: dict[float, dict], title: str | None = None):
+def stretch_figure(summaries: dict[float, dict], title: str | None = None,
+                   units: str = "intra"):
     """Three panels over strain: mean stress (band: one std; dashed: drag), P, s.
 
-    ``summaries`` maps P to :func:`nanogel_jax.scenes.stretch.summarise` output.
+    ``summaries`` maps P to :func:`nanogel_jax.scenes.stretch.summarise` output, its
+    stresses in the reading ``units``.
     """
     plt = _agg()
     fig, axes = plt.subplots(3, 1, figsize=(7, 8.5), sharex=True,
@@ -40,7 +42,8 @@ def stretch_figure(summaries: dict[float, dict], title: str | None = None):
         axes[1].plot(eps, s["P_of_strain"], color=c)
         axes[2].plot(eps, s["saturation_of_strain"], color=c)
     axes[0].axhline(0, color="0.5", lw=0.5)
-    axes[0].set_ylabel(STRESS_LABEL)
+    kappa = labels(units, tex=True)["stress"]
+    axes[0].set_ylabel(f"$\\sigma$ = right-edge force / $H_0$  [{kappa}]")
     axes[0].legend(fontsize=7, title="mean $\\pm$ std; dashed: viscous drag; "
                    "ticks: $\\varepsilon_b$", title_fontsize=7)
     axes[1].set_ylabel(r"$P(\varepsilon) = N_s/N_{tot}$")
@@ -73,7 +76,7 @@ def _fitted(fit: dict) -> bool:
     return value is not None and bool(np.isfinite(value))
 
 
-def weibull_figure(fits: dict[float, dict], title: str | None = None):
+def weibull_figure(fits: dict[float, dict], title: str | None = None, units: str = "intra"):
     r"""p_b(sigma) with the fitted Weibull law, and the Weibull probability plot.
 
     Left: the fraction broken within the horizon at each stress (bars: binomial standard
@@ -85,7 +88,7 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None):
 
     ``fits`` maps P to a dict with ``sigma``, ``p_break``, ``n`` (per stress or one for
     all) and the ``least_squares`` / ``maximum_likelihood`` results of
-    :mod:`nanogel_jax.analysis.weibull`.
+    :mod:`nanogel_jax.analysis.weibull`, stresses in the reading ``units``.
     """
     plt = _agg()
     fig, (ax_p, ax_w) = plt.subplots(1, 2, figsize=(11, 4.5))
@@ -112,7 +115,8 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None):
                 ax_w.plot(np.log(x), fit["m"] * (np.log(x) - np.log(fit["sigma_b"])), style,
                           color=c, lw=1)
     ax_p.set_xlim(lo, hi)
-    ax_p.set_xlabel(r"$\sigma$ = applied edge force / $H_0$ [$\kappa$]")
+    kappa = labels(units, tex=True)["stress"]
+    ax_p.set_xlabel(f"$\\sigma$ = applied edge force / $H_0$ [{kappa}]")
     ax_p.set_ylabel(r"$p_b$ (broken within the horizon)")
     ax_p.legend(fontsize=7, loc="upper left")
     ax_w.set_xlim(np.log(lo), np.log(hi))
@@ -125,20 +129,23 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None):
     return fig
 
 
-def sigma_b_figure(P, sigma_b, lo, hi):
-    r""":math:`\sigma_b(P)` with its 95% intervals (maximum likelihood)."""
+def sigma_b_figure(P, sigma_b, lo, hi, units: str = "intra"):
+    r""":math:`\sigma_b(P)` with its 95% intervals (maximum likelihood), in the reading
+    ``units``."""
     plt = _agg()
     fig, ax = plt.subplots(figsize=(5, 3.5))
     P, sb = np.asarray(P, float), np.asarray(sigma_b, float)
     err = np.abs(np.stack([sb - np.asarray(lo, float), np.asarray(hi, float) - sb]))
     ax.errorbar(P, sb, yerr=err, fmt="o-", capsize=3)
     ax.set_xlabel("P = N_stable / N_total")
-    ax.set_ylabel(r"$\sigma_b$ (edge force / $H_0$) [$\kappa$]")
+    kappa = labels(units, tex=True)["stress"]
+    ax.set_ylabel(f"$\\sigma_b$ (edge force / $H_0$) [{kappa}]")
     return fig
 
 
-def rate_figure(curves: dict[float, dict], end_strain: float | None = None):
-    r""":math:`\varepsilon_b(V)` for each P, log x axis.
+def rate_figure(curves: dict[float, dict], end_strain: float | None = None,
+                units: str = "intra"):
+    r""":math:`\varepsilon_b(V)` for each P, log x axis (V in the reading ``units``).
 
     Per speed: the mean over the realisations that fractured (bars: standard error), each
     of them (small dots, where ``"fracture_strain"`` lists them) and, where some did not
@@ -180,7 +187,7 @@ def rate_figure(curves: dict[float, dict], end_strain: float | None = None):
                 ax.annotate(str(m), (V, e), textcoords="offset points", xytext=(6, -3),
                             fontsize=7, color=color)
     ax.set_xscale("log")
-    ax.set_xlabel(r"pulling speed V [$d/\tau$]")
+    ax.set_xlabel(f"pulling speed V [{labels(units, tex=True)['speed']}]")
     ax.set_ylabel(r"fracture strain $\varepsilon_b$")
     ax.legend(fontsize=8)
     return fig

@@ -1,6 +1,6 @@
 r"""A fair numpy implementation of the same model, the script a capable user would write.
 
-Same physics and defaults as ``nanogel_jax`` (MODEL.md): LSM springs
+Same physics and defaults as ``nanogel_jax`` (docs/model.md): LSM springs
 :math:`U = \tfrac{\kappa_b}{2}(r^2 + a/r)` for the 12 intra springs of every unit and
 the inter-unit slots (cut-off :math:`r_c`, broken once-bonded pairs repel), Bell
 kinetics with the exact two-state update in log space and the published reform law,

@@ -1,6 +1,6 @@
 r"""Candidate pairs for new bonds: the slot table, its incident lists, and their refresh.
 
-Which pairs may form a bond (MODEL.md s.2, open point; default): any two perimeter
+Which pairs may form a bond (docs/model.md s.2, open point; default): any two perimeter
 nodes of different units closer than :math:`r_c` that both have free valence. The
 slot table holds every such pair closer than :math:`r_c + \text{skin}` (so that pairs
 drifting into range between refreshes are already there), every bonded or

@@ -8,6 +8,7 @@ assembles the parser and turns expected errors into one clear line and exit code
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib
 import sys
 import time
@@ -23,7 +24,24 @@ COMMAND_MODULES = (
 
 
 class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Shows every default in --help and keeps description line breaks."""
+    """Shows the defaults in --help and keeps description line breaks.
+
+    Never "(default: None)" (such an option's help says what happens without it), nothing
+    for flags taking no value (a flag is off unless given), and the default of an option
+    with choices even where it has no help text.
+    """
+
+    def _get_help_string(self, action):
+        if action.default is None or action.nargs == 0:
+            return action.help
+        return super()._get_help_string(action)
+
+    def _format_action(self, action):
+        if (not action.help and action.choices is not None and action.option_strings
+                and action.default not in (None, argparse.SUPPRESS)):
+            action = copy.copy(action)
+            action.help = "(default: %(default)s)"
+        return super()._format_action(action)
 
 
 def build_parser() -> argparse.ArgumentParser:

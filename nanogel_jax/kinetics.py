@@ -1,6 +1,6 @@
 r"""Bell kinetics of the inter-unit bonds: rates in log space and one stochastic step.
 
-Rupture (MODEL.md s.2), tension :math:`F_t = \max(0, \kappa_t(r - a/(2r^2)))`:
+Rupture (docs/model.md s.2), tension :math:`F_t = \max(0, \kappa_t(r - a/(2r^2)))`:
 
 .. math:: \log K_r = \log\nu_t + \frac{r_0 F_t}{kT} - U_{0,t},\qquad
           \nu_t = \sqrt{\kappa_t / m}
@@ -24,7 +24,7 @@ chain, so after :math:`\Delta t` it is connected with probability
           p_{form} = \pi (1 - e^{-(K_r+K_f)\Delta t}).
 
 Option ``scheme="published"``: :math:`p = 1 - e^{-K\Delta t}` for each rate alone,
-which flips fast pairs on and off every step (MODEL.md s.2). Everything is computed
+which flips fast pairs on and off every step (docs/model.md s.2). Everything is computed
 from log rates with ``expm1``/``log_sigmoid``, so nothing overflows in float32.
 
 The random draw of slot ``s`` at step ``n`` is ``uniform(fold_in(key, n))[s]``, so

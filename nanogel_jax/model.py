@@ -210,7 +210,7 @@ def make_model(rows: int, cols: int, **options) -> Model:
 def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
     """The undeformed sample of realisation ``seed``, all initial bonds labile and connected.
 
-    Preparation step 1 (MODEL.md s.3): bonds from :func:`~nanogel_jax.lattice.initial_bonds`
+    Preparation step 1 (docs/model.md s.3): bonds from :func:`~nanogel_jax.lattice.initial_bonds`
     (seeded tie-breaks), plus the other candidate pairs closer than r_c + skin.
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:

@@ -2,7 +2,7 @@ r"""Traced parameters: every number a user may tune, differentiate or sweep.
 
 :class:`Params` is a pytree whose leaves are all traced, so ``jax.grad`` reaches each
 of them and changing a value between calls of a compiled run never recompiles.
-Units (MODEL.md): length :math:`\Delta` (the equilibrium node distance, so
+Units (docs/model.md): length :math:`\Delta` (the equilibrium node distance, so
 :math:`a = 2\Delta^3 = 2`), stiffness :math:`\kappa`, mobility :math:`\mu`, time
 :math:`\tau = 1/(\mu\kappa)`; energies in :math:`\kappa\Delta^2`; stresses in
 :math:`\kappa` (force per length in 2-D).
@@ -13,20 +13,20 @@ Defaults and where they come from
 field                  default    provenance
 =====================  =========  ==========================================================
 kappa                  1.0        unit of stiffness (intra-unit springs)
-kappa_inter            1/6        MODEL.md s.1: inter-unit springs six times weaker
-r_cut                  2.0        MODEL.md s.1: cut-off :math:`r_c = 2\Delta`
-r0                     0.2        MODEL.md s.2: Bell activation length :math:`0.2\Delta`
-U0_labile              100        MODEL.md s.2: barrier in units of kT
-U0_stable              140        MODEL.md s.2: barrier in units of kT
+kappa_inter            1/6        docs/model.md s.1: inter-unit springs six times weaker
+r_cut                  2.0        docs/model.md s.1: cut-off :math:`r_c = 2\Delta`
+r0                     0.2        docs/model.md s.2: Bell activation length :math:`0.2\Delta`
+U0_labile              100        docs/model.md s.2: barrier in units of kT
+U0_stable              140        docs/model.md s.2: barrier in units of kT
 kT                     2.8e-4     open point; mid-window of the trial calibration
                                   (2.5e-4..3.1e-4 :math:`\kappa\Delta^2`), see docs
-mass                   1.0        MODEL.md s.2: :math:`\nu_t = \sqrt{\kappa_t/m}`, m = 1
+mass                   1.0        docs/model.md s.2: :math:`\nu_t = \sqrt{\kappa_t/m}`, m = 1
 reform_labile          1.0        open point: labile reform prefactor
                                   :math:`K_{f0,l} = 1.0\,\nu_l` (in units of :math:`\nu_l`)
 reform_stable          0.0        open point: stable bonds do not reform
                                   (:math:`K_{f0,s} = 0`, in units of :math:`\nu_s`)
 mobility               1.0        unit of mobility :math:`\mu`
-dt                     0.01       MODEL.md s.1: :math:`\Delta t = 10^{-2}\tau`
+dt                     0.01       docs/model.md s.1: :math:`\Delta t = 10^{-2}\tau`
 P                      0.8        stable fraction assigned at preparation
 stress                 0.0        applied tensile stress :math:`\sigma/\kappa` (creep scene)
 speed                  0.0        pulling speed V in :math:`d/\tau`, :math:`d = 2\Delta`

@@ -2,34 +2,51 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from .model import Model
 from .state import NetworkState
 
 
+class _Figures:
+    """``subplots`` as in pyplot, on a bare :class:`matplotlib.figure.Figure`.
+
+    No pyplot state and no backend switch: the figure is saved (PNG through the Agg
+    renderer) whatever backend the session uses, headless or inline in Jupyter, and is
+    freed with its last reference.
+    """
+
+    @staticmethod
+    def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=figsize)
+        return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
 def _agg():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+    """The figure factory of the plots that are saved to files (:class:`_Figures`)."""
+    return _Figures
 
 
 def draw_sample(model: Model, state: NetworkState, ax=None, title: str | None = None,
                 show_broken: bool = False):
     """Draw nodes, intra springs (grey), stable bonds (dark) and labile bonds (light).
 
-    ``state`` is one realisation. Returns the matplotlib ``Axes``.
+    ``state`` is one realisation. Returns the matplotlib ``Axes``. Without ``ax`` a new
+    pyplot figure is made, so that it shows like any other in the session (inline in
+    Jupyter); pyplot picks a non-interactive backend by itself where there is no display.
     """
-    plt = _agg()
     from matplotlib.collections import LineCollection
 
     if np.ndim(state.step) != 0:
         raise ValueError("draw_sample draws one realisation; index the batch first")
     pos = np.asarray(state.positions)
     if ax is None:
+        import matplotlib.pyplot as plt
+
         t = model.topology
         _, ax = plt.subplots(figsize=(min(14, 1.0 + 0.55 * t.cols * 3 / 2),
                                       min(10, 1.0 + 0.55 * t.rows * 3.03 / 2)))
@@ -66,13 +83,14 @@ def draw_sample(model: Model, state: NetworkState, ax=None, title: str | None = 
 
 
 def save(fig_or_ax, path) -> None:
-    """Save a figure (or the figure of an axes) as PNG and close it."""
-    plt = _agg()
+    """Save a figure (or the figure of an axes) as PNG and close it (a pyplot figure is
+    closed in pyplot too; the backend in use is left as it is)."""
     fig = fig_or_ax.figure if hasattr(fig_or_ax, "figure") and not hasattr(fig_or_ax, "savefig") \
         else fig_or_ax
     fig.tight_layout()
     fig.savefig(path, dpi=130)
-    plt.close(fig)
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close(fig)
 
 
 __all__ = ["draw_sample", "save"]

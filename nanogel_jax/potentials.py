@@ -1,6 +1,6 @@
 r"""LSM pair potential, broken-bond repulsion, and the forces of the whole network.
 
-Pair potential of every spring (MODEL.md s.1), with :math:`a = 2\Delta^3`:
+Pair potential of every spring (docs/model.md s.1), with :math:`a = 2\Delta^3`:
 
 .. math:: U(r) = \frac{\kappa_b}{2}\left(r^2 + \frac{a}{r}\right),\qquad
           F(r) = -\frac{dU}{dr} = -\kappa_b\left(r - \frac{a}{2r^2}\right)

@@ -1,4 +1,4 @@
-r"""``nanogel reproduce``: the publication's experiments (MODEL.md s.3-5) with the defaults.
+r"""``nanogel reproduce``: the publication's experiments (docs/model.md s.3-5) with the defaults.
 
 One run folder per experiment under ``--out``; each experiment is an ordinary
 ``nanogel`` subcommand (``stretch``, ``weibull``, ``rate-sweep``, ``glsm-*``) run with
@@ -11,7 +11,7 @@ interrupted one is continued with the subcommand's ``--resume`` (its finished pa
 read back). Each experiment's wall time is written to ``timings.json`` when it ends.
 Finally :func:`write_report` collects every ``result.json`` into ``summary.json``
 (numbers, with realisation counts and uncertainties), ``report.md`` (the tables) and
-``figures/`` (the PNGs), and evaluates the qualitative claims of MODEL.md s.4 that the
+``figures/`` (the PNGs), and evaluates the qualitative claims of docs/model.md s.4 that the
 data can check (:func:`claims`).
 
 ``--quick`` is the 8x10 variant with fewer realisations (about 14 minutes on a 2-core
@@ -97,7 +97,7 @@ def experiments(quick: bool = False) -> list[Experiment]:
                    ("preparation", *s, "--seeds", "8", "--P", "0.8", "--P", "1.0")),
         Experiment("stretch", "stretch 12x15, P = 0.8 and 1.0 paired, 8 seeds",
                    ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds", "8", "--paired")),
-        # MODEL.md: at V = 2e-3 the drag rivals the failure stress; the trial saw the
+        # docs/model.md: at V = 2e-3 the drag rivals the failure stress; the trial saw the
         # healing effect at slower pulls, which 12x15 cannot afford here: 8x10 at 3e-4
         Experiment("stretch_slow", "stretch 8x10 at V = 3e-4 d/tau, P = 0.8 and 1.0 paired, "
                    "8 seeds, to strain 0.45",
@@ -133,7 +133,7 @@ def _calibration_experiments() -> list[Experiment]:
             for kT in CALIBRATION_KT]
 
 
-# Open points of MODEL.md, each flipped alone from the defaults (docs/reproduction.md).
+# Open points of docs/model.md, each flipped alone from the defaults (docs/reproduction.md).
 SENSITIVITY = {
     "default": (),
     "valence_counts_intra": ("--valence-counts-intra",),
@@ -328,7 +328,7 @@ def paired_difference(stretch: dict, a: str = "0.8", b: str = "1") -> dict:
 
 
 def claims(results: dict) -> list[dict]:
-    """The qualitative claims of MODEL.md s.4 the data can check, each with its numbers.
+    """The qualitative claims of docs/model.md s.4 the data can check, each with its numbers.
 
     ``results``: experiment name -> its ``result.json``; ``"stretch_members"``: P -> the
     per-realisation stretch records (the run folder's parts).
@@ -800,7 +800,7 @@ def _markdown(summary: dict) -> str:
                           f"{_fmt(e['0.8'][3], digits=3)} / {_fmt(e['1'][3], digits=3)}"]
                          for n, e in t["sensitivity"].items()])
     if summary["claims"]:
-        lines += _table("Qualitative claims of MODEL.md s.4",
+        lines += _table("Qualitative claims of docs/model.md s.4",
                         ["claim", "criterion", "measured", "holds"],
                         [[c["claim"], c["criterion"], c["measured"],
                           HOLDS[c["holds"]]]

@@ -10,7 +10,7 @@ refreshing candidate pairs never changes a shape:
 * ``labile`` -- bond type (stable bonds exist only from preparation; a bond formed
   during a run is labile);
 * ``bonded`` -- the pair has been bonded at some time, so when broken it repels
-  (MODEL.md s.1); a candidate that has never bonded exerts no force unless
+  (docs/model.md s.1); a candidate that has never bonded exerts no force unless
   excluded volume is on.
 
 For gathers without scatters, every perimeter node also carries its incident list

@@ -1,7 +1,7 @@
 """`nanogel reproduce`: the experiment list, resumption, the report and its claims.
 
 The quick reproduction itself (8x10, several minutes) is the slow test at the end: it
-checks the claims MODEL.md s.4 makes that the quick design can check.
+checks the claims docs/model.md s.4 makes that the quick design can check.
 """
 
 import math

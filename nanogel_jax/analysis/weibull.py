@@ -1,4 +1,4 @@
-r"""Weibull analysis of break probabilities :math:`p_b(\sigma)` (MODEL.md s.4, scene 2).
+r"""Weibull analysis of break probabilities :math:`p_b(\sigma)` (docs/model.md s.4, scene 2).
 
 Model: :math:`p_b(\sigma) = 1 - \exp[-(\sigma/\sigma_b)^m]`, with characteristic strength
 :math:`\sigma_b` and brittleness (Weibull modulus) :math:`m`.

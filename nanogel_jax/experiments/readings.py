@@ -112,6 +112,89 @@ def _mean(x):
     return float(np.nanmean(x)) if np.isfinite(x).any() else float("nan")
 
 
+def stretch_claims(result: dict, records: dict) -> dict:
+    """The stretch claims of docs/model.md s.4 a paired pull can check, with numbers.
+
+    ``result``/``records`` of :func:`~nanogel_jax.experiments.pull.run_pull` with
+    ``P = (0.8, 1.0)`` (members ``k = i_P * n + i_seed``):
+
+    * ``later`` (claim 3): paired fracture-strain difference P = 0.8 minus P = 1
+      (unfractured members counted at the end strain), mean, sem, z;
+    * ``coincide`` (claim 1): largest gap of the two mean stress curves below the
+      all-stable yield strain (its smallest peak-stress strain), over the all-stable
+      peak stress;
+    * ``P_falls`` (claim 5): mean P(eps) of the P = 0.8 sample at the start and at the
+      last record before each member's fracture;
+    * ``stable_only_loses`` (claim 7): the most bonds the P = 1 sample gained between two
+      records and its most labile bonds (both 0 when it never forms a bond);
+    * ``peak_ratio``: mean paired ratio of the peak stresses, P = 0.8 over P = 1;
+    * ``drag_share``: drag at the peak over the peak stress, per P.
+    """
+    n = len(result["experiment"]["seeds"])
+    strain = np.asarray(records["strain"], float)
+    stress = np.asarray(records["stress"], float)
+    a, b = slice(0, n), slice(n, 2 * n)
+    pd = result["paired"]
+    out = {"later": {"mean": pd["mean"], "sem": pd["sem"], "z": pd["z"],
+                     "positive": pd["positive"], "n": pd["n"]}}
+    y = float(np.min(result["per_P"]["1"]["yield_strain"]))
+    below = strain[b].mean(axis=0) < y
+    peak_1 = float(stress[b].mean(axis=0).max())
+    gap = np.abs(stress[a].mean(axis=0) - stress[b].mean(axis=0))
+    out["coincide"] = {"yield_strain": y, "max_gap_over_peak":
+                       float(gap[below].max() / peak_1) if below.any() else float("nan")}
+    eps_b = np.asarray(result["per_P"]["0.8"]["fracture_strain"], float)
+    frac = np.asarray(records["stable_fraction"], float)[a]
+    at_break = []
+    for k in range(n):
+        last = np.nonzero(strain[k] < (eps_b[k] if np.isfinite(eps_b[k]) else np.inf))[0]
+        at_break.append(frac[k, last[-1]] if last.size else frac[k, 0])
+    out["P_falls"] = {"start": float(frac[:, 0].mean()), "before_fracture":
+                      float(np.mean(at_break))}
+    n_total = np.asarray(records["n_total"])[b]
+    out["stable_only_loses"] = {"max_gain": int(np.diff(n_total, axis=1).max()),
+                                "max_labile": int(np.asarray(records["n_labile"])[b].max())}
+    pk = stress.max(axis=1)
+    ratio = pk[a] / pk[b]
+    out["peak_ratio"] = {"mean": float(ratio.mean()),
+                         "sem": float(ratio.std(ddof=1) / math.sqrt(n))}
+    out["drag_share"] = {P: v["drag_at_peak_mean"] / v["peak_stress_mean_sem"][0]
+                         for P, v in result["per_P"].items()}
+    return out
+
+
+def decision_table(folder: Path) -> str:
+    """Markdown: one row per finished headline pull (reading), the claims as columns."""
+    head = ("| reading (chemistry, units) | V stated (model d/tau) | integrator, wall | "
+            "3: eps_b(0.8) - eps_b(1), paired | eps_b 0.8 / 1 | 1: curves below yield | "
+            "5: P(eps) start -> before fracture | 7: P = 1 gains | peak stress 0.8 / 1 | "
+            "drag / peak (0.8, 1) |\n" + "|---" * 10 + "|")
+    rows = [head]
+    for name, exp in plans()["headline"].items():
+        path = folder / name
+        if not (path / io.RESULT).exists():
+            continue
+        res = io.read_json(path / io.RESULT)
+        with np.load(path / "records.npz") as data:
+            c = stretch_claims(res, {k: data[k] for k in data.files})
+        e8 = res["per_P"]["0.8"]["fracture_strain_censored_mean_sem"]
+        e1 = res["per_P"]["1"]["fracture_strain_censored_mean_sem"]
+        lab = res["units_labels"]["stress"]
+        rows.append(
+            f"| {exp.chemistry}, {exp.units} | {exp.speed:g} {res['units_labels']['speed']} "
+            f"({res['model_speed_d_per_tau']:.3g}) | {res['integrator']}, "
+            f"{res['wall_s'] / 60:.0f} min | {c['later']['mean']:+.3f} +- "
+            f"{c['later']['sem']:.3f} (z {c['later']['z']:.1f}, {c['later']['positive']}/"
+            f"{c['later']['n']}) | {e8[0]:.3f} +- {e8[1]:.3f} / {e1[0]:.3f} +- {e1[1]:.3f} | "
+            f"gap {100 * c['coincide']['max_gap_over_peak']:.1f}% of peak below "
+            f"{c['coincide']['yield_strain']:.3f} | {c['P_falls']['start']:.3f} -> "
+            f"{c['P_falls']['before_fracture']:.3f} | +{c['stable_only_loses']['max_gain']} "
+            f"bonds, {c['stable_only_loses']['max_labile']} labile | "
+            f"{c['peak_ratio']['mean']:.2f} +- {c['peak_ratio']['sem']:.2f} ({lab}) | "
+            f"{c['drag_share']['0.8']:.2f}, {c['drag_share']['1']:.2f} |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m nanogel_jax.experiments.readings",
                                  description=__doc__.split("\n\n")[0])
@@ -151,6 +234,7 @@ def main(argv=None) -> int:
               f"{pd['n']} positive)")
     for row in validation_table(out):
         print(row)
+    print(decision_table(out))
     return 0
 
 

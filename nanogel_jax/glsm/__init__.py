@@ -1,4 +1,4 @@
-"""Viscoelastic gel particles: the gel lattice spring model (gLSM), MODEL.md section 5.
+"""Viscoelastic gel particles: the gel lattice spring model (gLSM), docs/model.md section 5.
 
 Modules, each one idea: ``params`` (traced parameters and their validation),
 ``geometry`` (element geometry), ``energy`` (the two energy forms and nodal

@@ -24,7 +24,7 @@ _HELP = {
     "lambda_perp": "slit confinement H/H0",
     "rho0": "mass density rho0",
     "H0": "undeformed thickness H0",
-    "zeta": "nodal friction rate (0: MODEL.md's undamped equation)",
+    "zeta": "nodal friction rate (0: docs/model.md's undamped equation)",
     "load": "load magnitude (nodal force; pressure per edge length for hexagon bulk)",
     "dt": "time step (units T0)",
 }
@@ -91,7 +91,7 @@ def register(subparsers) -> None:
 
     Each sets ``func(args) -> exit code`` as its default.
     """
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    from ..cli import Formatter as fmt
     creep = subparsers.add_parser("glsm-creep", formatter_class=fmt,
                                   help="creep of one gLSM element under constant nodal forces")
     creep.add_argument("--mode", choices=scenes.MODES, default="shear", help="load mode")

@@ -1,6 +1,6 @@
 r"""Second-order nodal dynamics of a gLSM body with memory, and the ``lax.scan`` driver.
 
-Equation of motion per node (MODEL.md section 5), summed over its elements, with
+Equation of motion per node (docs/model.md section 5), summed over its elements, with
 the lumped mass :math:`m_n = \rho_0 H_0 \sum_{e\ni n} A_0^e/3`:
 
 .. math::

@@ -1,6 +1,6 @@
 r"""gLSM elastic energy with memory, and nodal forces.
 
-Per element (MODEL.md section 5), with :math:`I_1 = \operatorname{tr} C`,
+Per element (docs/model.md section 5), with :math:`I_1 = \operatorname{tr} C`,
 :math:`J`, the memory metric :math:`\theta_{nm}` and the memory :math:`\varphi` of
 :math:`\log J`, and :math:`\operatorname{tr}[C\Theta] = \sum_{nm}\theta_{nm}\,x_n\cdot
 x_m + 1` (the out-of-plane stretch cancels in the relative tensor):

@@ -6,7 +6,7 @@ Each element holds three nodes :math:`x_1, x_2, x_3` (counter-clockwise); edge
 .. math:: d_1 = x_3 - x_2,\quad d_2 = x_1 - x_3,\quad d_3 = x_2 - x_1,
 
 and :math:`2a = e_3\cdot(d_1 \times d_2)` is the doubled signed area. Upper-case
-:math:`D_n, A_0` are the undeformed values (MODEL.md section 5). Shapes use
+:math:`D_n, A_0` are the undeformed values (docs/model.md section 5). Shapes use
 ``E`` elements and ``N`` nodes; per-element node arrays are ``(..., 3, 2)``.
 """
 

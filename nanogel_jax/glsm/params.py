@@ -1,15 +1,15 @@
 r"""Tunable numbers of the gel lattice spring model (gLSM), a traced pytree.
 
-Units (MODEL.md section 5): length :math:`L_0 = \Delta` (the element edge),
+Units (docs/model.md section 5): length :math:`L_0 = \Delta` (the element edge),
 time :math:`T_0 = (\rho_0 \Delta^2 / c_0)^{1/2}`, force :math:`c_0 \Delta H_0`
-scaled as below. MODEL.md fixes the ratios :math:`K/c_0 = 4`,
+scaled as below. docs/model.md fixes the ratios :math:`K/c_0 = 4`,
 :math:`c_0^*/c_0 = 1`, :math:`\tau_R = 0.1\,T_0`, :math:`\lambda_\perp = 1` and the
 load magnitude 10, but not the stress scale that the load is measured against.
 Default: :math:`c_0 = \rho_0 = 100` (so :math:`T_0 = 1`), for which a nodal shear
 force 10 on one element gives a relaxed shear strain 0.2, the size of the
-relaxation test strain :math:`\varepsilon_{sh} = 0.207` of MODEL.md.
+relaxation test strain :math:`\varepsilon_{sh} = 0.207` of docs/model.md.
 
-``zeta`` is not in MODEL.md (its equation of motion is undamped): a nodal friction
+``zeta`` is not in docs/model.md (its equation of motion is undamped): a nodal friction
 rate, default 0, that users may raise to resolve creep without inertial ringing.
 """
 

@@ -1,4 +1,4 @@
-r"""gLSM scenes of MODEL.md section 5: one element and the hexagonal particle.
+r"""gLSM scenes of docs/model.md section 5: one element and the hexagonal particle.
 
 Meshes (lengths in :math:`\Delta`): the element is the equilateral triangle
 :math:`X_1 = (0,0)`, :math:`X_2 = (1,0)`, :math:`X_3 = (\tfrac12, \tfrac{\sqrt3}{2})`;
@@ -53,7 +53,7 @@ from .params import GelParams, validate
 
 MODES = ("shear", "bulk")
 BODIES = ("element", "hexagon")
-#: MODEL.md's held strains for the relaxation test.
+#: docs/model.md's held strains for the relaxation test.
 RELAXATION_STRAIN = {"shear": 0.207, "bulk": 0.718}
 
 SQRT3 = float(np.sqrt(3.0))
@@ -274,7 +274,7 @@ def relaxation(
 ) -> dict:
     """Stress relaxation of the element after an instantaneous held strain.
 
-    ``held_strain`` defaults to MODEL.md's 0.207 (shear) and 0.718 (bulk); ``t_end``
+    ``held_strain`` defaults to docs/model.md's 0.207 (shear) and 0.718 (bulk); ``t_end``
     in units of :math:`\\tau_R`. Returns the holding force, its long-time value from
     the relaxed memory, the relaxed fraction :math:`1 - f_\\infty/f_0`, the time
     constant fitted to the decay, and (stress-free form) the analytic force.

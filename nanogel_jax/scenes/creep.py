@@ -1,4 +1,4 @@
-r"""Constant stress (MODEL.md s.4, scene 1): does a sample fracture within the horizon?
+r"""Constant stress (docs/model.md s.4, scene 1): does a sample fracture within the horizon?
 
 Model ``loading="stress"``: a total force :math:`\pm\sigma H_0` pulls each vertical edge,
 shared equally by the outward-facing perimeter nodes of the edge units, so the applied

@@ -30,9 +30,11 @@ def stretch_figure(summaries: dict[float, dict], title: str | None = None,
         c = f"C{k}"
         eps = s["strain"]
         m, sd = s["stress_mean"], s["stress_std"]
-        lab = (f"P = {P:g}: $\\varepsilon_b$ = {s['fracture_strain_mean']:.3f} "
-               f"$\\pm$ {s['fracture_strain_sem']:.3f} ({s['n_fractured']}/"
-               f"{len(s['fracture_strain'])} fractured)")
+        eb, sem = s["fracture_strain_mean"], s["fracture_strain_sem"]
+        lab = f"P = {P:g}: $\\varepsilon_b$ = " + (
+            "none" if not np.isfinite(eb) else f"{eb:.3f}" if not np.isfinite(sem)
+            else f"{eb:.3f} $\\pm$ {sem:.3f} (sem)")
+        lab += f", {s['n_fractured']}/{len(s['fracture_strain'])} fractured"
         axes[0].plot(eps, m, color=c, label=lab)
         axes[0].fill_between(eps, m - sd, m + sd, color=c, alpha=0.2, lw=0)
         axes[0].plot(eps, s["drag_stress_mean"], color=c, ls="--", lw=0.8)
@@ -44,8 +46,9 @@ def stretch_figure(summaries: dict[float, dict], title: str | None = None,
     axes[0].axhline(0, color="0.5", lw=0.5)
     kappa = labels(units, tex=True)["stress"]
     axes[0].set_ylabel(f"$\\sigma$ = right-edge force / $H_0$  [{kappa}]")
-    axes[0].legend(fontsize=7, title="mean $\\pm$ std; dashed: viscous drag; "
-                   "ticks: $\\varepsilon_b$", title_fontsize=7)
+    axes[0].legend(fontsize=7, title="line: mean; band: $\\pm$ 1 std over realisations; "
+                   "dashed: mean viscous drag\nticks: each $\\varepsilon_b$; $\\varepsilon_b$: "
+                   "mean $\\pm$ standard error (sem) over the fractured", title_fontsize=7)
     axes[1].set_ylabel(r"$P(\varepsilon) = N_s/N_{tot}$")
     axes[2].set_ylabel(r"$s = N_l / N_l^{max}$")
     axes[2].set_xlabel(r"strain $\varepsilon = (L - L_0)/L_0$")
@@ -60,13 +63,17 @@ def _transition_window(fits: dict[float, dict]) -> tuple[float, float]:
     lo, hi = [], []
     for f in fits.values():
         sigma, p = np.asarray(f["sigma"], float), np.asarray(f["p_break"], float)
+        if np.all(p == 0) or np.all(p == 1):  # no transition: show all its stresses
+            lo.append(sigma.min())
+            hi.append(sigma.max())
+            continue
         some, not_all = sigma[p > 0], sigma[p < 1]
         first, last = (some.min() if some.size else sigma.max(),
                        not_all.max() if not_all.size else sigma.min())
         lo.append(sigma[sigma < first].max() if (sigma < first).any() else sigma.min())
         hi.append(sigma[sigma > last].min() if (sigma > last).any() else sigma.max())
     lo_s, hi_s = min(lo), max(hi)
-    pad = 0.03 * (hi_s - lo_s) if hi_s > lo_s else 0.05 * lo_s
+    pad = min(0.03 * (hi_s - lo_s), 0.5 * lo_s) if hi_s > lo_s else 0.05 * lo_s
     return lo_s - pad, hi_s + pad
 
 
@@ -74,6 +81,18 @@ def _fitted(fit: dict) -> bool:
     """A fit that identified sigma_b (``None``: NaN read back from JSON)."""
     value = fit.get("sigma_b")
     return value is not None and bool(np.isfinite(value))
+
+
+def _no_fit(p) -> str:
+    """Why p_b(sigma) identifies no Weibull law."""
+    p = np.asarray(p, float)
+    if np.all(p == 0):
+        return "no fit: none broke"
+    if np.all(p == 1):
+        return "no fit: all broke"
+    if not np.any((p > 0) & (p < 1)):
+        return "no fit: a step from none to all broke"
+    return "no fit"
 
 
 def weibull_figure(fits: dict[float, dict], title: str | None = None, units: str = "intra"):
@@ -84,16 +103,19 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None, units: str
     Right: :math:`\ln(-\ln(1-p_b))` against :math:`\ln\sigma` for the stresses with
     0 < p_b < 1, with both fits (solid: maximum likelihood, dotted: least squares). Both
     panels show the transition window: from the last stress at which no P broke anything
-    to the first at which every P broke everything.
+    to the first at which every P broke everything, and every stress of a P for which
+    nothing or everything broke. A P without a fit is annotated in both panels
+    ("no fit: none broke" / "no fit: all broke").
 
     ``fits`` maps P to a dict with ``sigma``, ``p_break``, ``n`` (per stress or one for
     all) and the ``least_squares`` / ``maximum_likelihood`` results of
     :mod:`nanogel_jax.analysis.weibull`, stresses in the reading ``units``.
     """
     plt = _agg()
-    fig, (ax_p, ax_w) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (ax_p, ax_w) = plt.subplots(1, 2, figsize=(11, 5.2))
     lo, hi = _transition_window(fits)
     x = np.linspace(lo, hi, 200)
+    unfitted = []
     for k, (P, f) in enumerate(sorted(fits.items())):
         c = f"C{k}"
         sigma, p = np.asarray(f["sigma"], float), np.asarray(f["p_break"], float)
@@ -106,6 +128,9 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None, units: str
             ax_p.plot(x, weibull_cdf(x, ml["sigma_b"], ml["m"]), "-", color=c, lw=1)
         if _fitted(ls):
             label += f"; LS {ls['sigma_b']:.4g}, {ls['m']:.3g}"
+        if not (_fitted(ml) or _fitted(ls)):
+            label += f": {_no_fit(p)}"
+            unfitted.append((c, label))
         ax_p.errorbar(sigma[shown], p[shown], yerr=np.sqrt(p * (1 - p) / n)[shown], fmt="o",
                       ms=4, capsize=2, color=c, label=label)
         inner = shown & (p > 0) & (p < 1)
@@ -118,11 +143,19 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None, units: str
     kappa = labels(units, tex=True)["stress"]
     ax_p.set_xlabel(f"$\\sigma$ = applied edge force / $H_0$ [{kappa}]")
     ax_p.set_ylabel(r"$p_b$ (broken within the horizon)")
-    ax_p.legend(fontsize=7, loc="upper left")
+    ax_p.set_ylim(-0.05, 1.05)
+    ax_p.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15),  # clear of points
+                title="points: fraction broken, bars: binomial standard error; lines: ML fit",
+                title_fontsize=7)
     ax_w.set_xlim(np.log(lo), np.log(hi))
     ax_w.set_ylim(np.log(-np.log1p(-0.02)), np.log(-np.log(0.02)))
     ax_w.set_xlabel(r"$\ln \sigma$")
     ax_w.set_ylabel(r"$\ln[-\ln(1 - p_b)]$  (0.02 < $p_b$ < 0.98 shown)")
+    ax_w.text(0.02, 0.98, "points: 0 < $p_b$ < 1; solid: ML fit, dotted: least squares",
+              transform=ax_w.transAxes, fontsize=7, va="top")
+    for row, (c, label) in enumerate(unfitted, start=1):
+        ax_w.text(0.02, 0.98 - 0.06 * row, label, transform=ax_w.transAxes, fontsize=7,
+                  va="top", color=c)
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
@@ -189,7 +222,9 @@ def rate_figure(curves: dict[float, dict], end_strain: float | None = None,
     ax.set_xscale("log")
     ax.set_xlabel(f"pulling speed V [{labels(units, tex=True)['speed']}]")
     ax.set_ylabel(r"fracture strain $\varepsilon_b$")
-    ax.legend(fontsize=8)
+    dots = any("fracture_strain" in c for c in curves.values())
+    ax.legend(fontsize=8, title="mean $\\pm$ standard error (sem) over the fractured"
+              + ("; dots: each realisation" if dots else ""), title_fontsize=7)
     return fig
 
 

@@ -1,4 +1,4 @@
-r"""Sample preparation (MODEL.md s.3): equilibrate, assign stable/labile, notch.
+r"""Sample preparation (docs/model.md s.3): equilibrate, assign stable/labile, notch.
 
 1. :func:`~nanogel_jax.model.init_state` bonds every perimeter pair of different units
    closer than :math:`r_c` within the valence cap, all labile (step 1).

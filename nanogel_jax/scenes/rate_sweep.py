@@ -1,4 +1,4 @@
-r"""Rate sweep (MODEL.md s.4, scene 4): fracture strain :math:`\varepsilon_b` versus V.
+r"""Rate sweep (docs/model.md s.4, scene 4): fracture strain :math:`\varepsilon_b` versus V.
 
 Realisations are grouped by horizon: all members pulled at one speed V (every P and
 seed) form one batch, because the steps to a given strain,

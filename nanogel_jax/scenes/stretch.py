@@ -1,4 +1,4 @@
-r"""Constant-velocity stretch (MODEL.md s.4, scene 3): stress-strain and fracture strain.
+r"""Constant-velocity stretch (docs/model.md s.4, scene 3): stress-strain and fracture strain.
 
 The right edge is fixed and the left edge moves at :math:`-2V` in :math:`\Delta/\tau`
 (``V`` in :math:`d/\tau`, :math:`d = 2\Delta`), placed from the step counter. Along the

@@ -31,7 +31,7 @@ from .. import io, units
 from ..model import init_state, make_model, stack_states
 from ..params import Params, validate
 from ..scenes.prepare import prepare
-from ..scenes.stretch import RECORDED, Stretch, run_stretch, summarise
+from ..scenes.stretch import RECORDED, Stretch, run_stretch, summarise, summary_in_units
 
 CONFIG = "experiment.json"
 CHECKPOINT = "checkpoint.npz"
@@ -218,3 +218,27 @@ def summarise_pull(exp: PairedPull, records: dict, wall_s: float) -> dict:
         out["paired"]["z"] = out["paired"]["mean"] / out["paired"]["sem"] if \
             out["paired"]["sem"] > 0 else float("nan")
     return out
+
+
+def pull_figure(folder: str | Path, png: str | Path):
+    """The stretch figure (stress with its spread and drag, P(eps), s(eps)) of a finished
+    pull, stresses in its units reading."""
+    from ..plotting import save
+    from ..scenes.plots import stretch_figure
+
+    folder = Path(folder)
+    res = io.read_json(folder / io.RESULT)
+    exp = PairedPull(**{k: tuple(map(tuple, v)) if k == "params" else
+                        tuple(v) if isinstance(v, list) else v
+                        for k, v in res["experiment"].items()})
+    base = Params(**dict(exp.params))
+    n = len(exp.seeds)
+    with np.load(folder / "records.npz") as data:
+        records = {k: data[k] for k in data.files}
+    summaries = {P: summary_in_units(summarise({k: v[i * n:(i + 1) * n]
+                                                for k, v in records.items()}),
+                                     exp.units, base)
+                 for i, P in enumerate(exp.P)}
+    title = (f"{exp.rows}x{exp.cols}, V = {exp.speed:g} {units.labels(exp.units)['speed']}, "
+             f"chemistry {exp.chemistry}, {res['integrator']}, {n} paired seeds")
+    save(stretch_figure(summaries, title=title, units=exp.units), png)

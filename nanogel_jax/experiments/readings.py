@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import io
-from .pull import PairedPull, run_pull
+from .pull import PairedPull, pull_figure, run_pull
 
 FAST = {"integrator": "euler", "dt": 0.04}
 DEFAULT = {"integrator": "rk4", "dt": 0.01}
@@ -120,8 +120,8 @@ def stretch_claims(result: dict, records: dict) -> dict:
 
     * ``later`` (claim 3): paired fracture-strain difference P = 0.8 minus P = 1
       (unfractured members counted at the end strain), mean, sem, z;
-    * ``coincide`` (claim 1): largest gap of the two mean stress curves below the
-      all-stable yield strain (its smallest peak-stress strain), over the all-stable
+    * ``coincide`` (claim 1): largest gap of the two mean stress curves below the yield
+      strain (the smaller of the two mean curves' peak strains), over the all-stable
       peak stress;
     * ``P_falls`` (claim 5): mean P(eps) of the P = 0.8 sample at the start and at the
       last record before each member's fracture;
@@ -137,8 +137,10 @@ def stretch_claims(result: dict, records: dict) -> dict:
     pd = result["paired"]
     out = {"later": {"mean": pd["mean"], "sem": pd["sem"], "z": pd["z"],
                      "positive": pd["positive"], "n": pd["n"]}}
-    y = float(np.min(result["per_P"]["1"]["yield_strain"]))
-    below = strain[b].mean(axis=0) < y
+    mean_strain = strain[b].mean(axis=0)
+    y = float(min(mean_strain[stress[a].mean(axis=0).argmax()],
+                  mean_strain[stress[b].mean(axis=0).argmax()]))
+    below = mean_strain < y
     peak_1 = float(stress[b].mean(axis=0).max())
     gap = np.abs(stress[a].mean(axis=0) - stress[b].mean(axis=0))
     out["coincide"] = {"yield_strain": y, "max_gap_over_peak":
@@ -204,8 +206,10 @@ def main(argv=None) -> int:
     r.add_argument("--only", action="append", help="run only these names (repeatable)")
     r.add_argument("--out", default="runs/readings")
     r.add_argument("--progress", action="store_true")
-    s = sub.add_parser("report", help="print the finished pulls and the validation table")
+    s = sub.add_parser("report", help="print the finished pulls, the validation table and "
+                       "the decision table; draw each pull's figure")
     s.add_argument("--out", default="runs/readings")
+    s.add_argument("--figures", help="folder for one PNG per finished pull")
     args = ap.parse_args(argv)
     out = Path(args.out)
     if args.command == "run":
@@ -229,6 +233,9 @@ def main(argv=None) -> int:
                           f"{v['peak_stress_mean_sem'][0]:.4f}"
                           for P, v in res["per_P"].items())
         pd = res["paired"]
+        if args.figures:
+            Path(args.figures).mkdir(parents=True, exist_ok=True)
+            pull_figure(out / name, Path(args.figures) / f"{name}.png")
         print(f"{name} [{res['integrator']}, {res['wall_s']:.0f} s]: {cells}; paired "
               f"{pd['mean']:+.4f} +- {pd['sem']:.4f} (z {pd['z']:.1f}, {pd['positive']}/"
               f"{pd['n']} positive)")

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
+import math
 import time
 
 from . import io
@@ -76,7 +78,14 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -
 
 
 def model_and_params(args, loading: str = "free", **overrides):
-    """``(Model, Params)`` from parsed options (swept fields take their first value)."""
+    """``(Model, Params)`` from parsed options (swept fields take their first value).
+
+    Every option is checked first (:func:`check_model_options`), so a refused command
+    compiles nothing and writes nothing. ``--r_cut`` sets both the traced cut-off
+    (``Params.r_cut``) and the static one of the topology (the initial bonds and the
+    candidate pairs), so the two always agree; the incident slots per node are sized to
+    the candidate pairs of the undeformed sample.
+    """
     import jax
 
     from .model import make_model
@@ -89,15 +98,103 @@ def model_and_params(args, loading: str = "free", **overrides):
         values[f.name] = (v[0] if v else getattr(Params(), f.name)) if isinstance(v, list) or \
             v is None else v
     params = Params(**values)
-    model = make_model(
-        args.rows, args.cols, row_gap=args.row_gap, valence=args.valence,
+    check_model_options(args, params)
+    options = dict(
+        row_gap=args.row_gap, valence=args.valence,
         intra_counts=args.valence_counts_intra, pick_order=args.pick_order,
         integrator=args.integrator, scheme=args.scheme, reform_law=args.reform_law,
         excluded_volume=args.excluded_volume, chemistry=args.chemistry,
         reform=not args.no_reform, refresh_every=args.refresh_every, skin=args.skin,
-        loading=loading, **overrides,
+        loading=loading, r_cut=float(params.r_cut),
     )
+    options.update(overrides)
+    if "incident_capacity" not in options:
+        options["incident_capacity"] = incident_capacity_for(
+            args.rows, args.cols, **{k: options[k] for k in ("row_gap", "r_cut", "skin")})
+    model = make_model(args.rows, args.cols, **options)
     return model, params
+
+
+# Real-axis stability limit of each explicit integrator: a decaying mode of rate lambda is
+# integrated stably only while dt * lambda <= this (RK4: 2.785...).
+STABILITY_LIMIT = {"euler": 2.0, "heun": 2.0, "rk4": 2.785293563405282}
+
+
+@functools.lru_cache(maxsize=None)
+def _hexagon_stiffest_rate() -> float:
+    """Largest eigenvalue of the Hessian of one gel unit's 12 intra springs at rest, in
+    units of kappa (12.81): a lower bound on the fastest relaxation rate of the network
+    (mu kappa times it; the inter-unit bonds only raise it), so a dt beyond
+    ``STABILITY_LIMIT / (mu kappa 12.81)`` diverges whatever the sample."""
+    import numpy as np
+
+    from .lattice import unit_offsets
+    from .params import LSM_A
+
+    x = unit_offsets()
+    springs = [(0, k) for k in range(1, 7)] + [(k, k % 6 + 1) for k in range(1, 7)]
+    h = np.zeros((14, 14))
+    for i, j in springs:
+        d = x[j] - x[i]
+        r = float(np.linalg.norm(d))
+        n = np.outer(d, d) / r**2
+        # U = (r^2 + a/r)/2: radial stiffness U'' = 1 + a/r^3, transverse U'/r = 1 - a/(2r^3)
+        k = (1 + LSM_A / r**3) * n + (1 - 0.5 * LSM_A / r**3) * (np.eye(2) - n)
+        for a, b, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+            h[2 * a:2 * a + 2, 2 * b:2 * b + 2] += sign * k
+    return float(np.linalg.eigvalsh(h)[-1])
+
+
+def dt_limit(integrator: str, kappa: float, mobility: float) -> float:
+    """The dt beyond which ``integrator`` diverges on the intra-unit springs alone."""
+    return STABILITY_LIMIT[integrator] / (float(mobility) * float(kappa) *
+                                          _hexagon_stiffest_rate())
+
+
+def check_model_options(args, params: Params) -> None:
+    """Refuse, with one ``ValueError`` naming the option, the sample, model and parameter
+    values that cannot run (before anything is compiled or written)."""
+    from .params import validate
+
+    validate(params)
+    if not (math.isfinite(args.row_gap) and args.row_gap > 0):
+        raise ValueError(f"--row-gap must be a finite number > 0, got {args.row_gap}")
+    if not (math.isfinite(args.skin) and args.skin >= 0):
+        raise ValueError(f"--skin must be a finite number >= 0, got {args.skin}")
+    if not params.kappa_inter > 0:
+        # kappa_inter = 0 makes the attempt frequency sqrt(kappa_inter/m) zero: the Bell
+        # rates are non-finite at step 0
+        raise ValueError(f"--kappa_inter must be > 0, got {params.kappa_inter}")
+    limit = dt_limit(args.integrator, params.kappa, params.mobility)
+    if not params.dt < limit:
+        raise ValueError(
+            f"--dt {params.dt:g} is beyond the stability limit of the {args.integrator} "
+            f"integrator ({limit:.4g} at --kappa {params.kappa:g} and --mobility "
+            f"{params.mobility:g}: dt < {STABILITY_LIMIT[args.integrator]:.4g} / "
+            f"({_hexagon_stiffest_rate():.4g} mobility kappa)); the run would diverge")
+
+
+def incident_capacity_for(rows: int, cols: int, row_gap: float, r_cut: float,
+                          skin: float) -> int:
+    """Incident slots per perimeter node that the candidate pairs of the undeformed
+    ``rows x cols`` sample need (at least the model's default of 8).
+
+    Counted on a sample just large enough to hold the neighbourhood of one unit (the
+    lattice is translation invariant, so its centre has the most candidates).
+    """
+    import numpy as np
+
+    from .lattice import SQRT3, build_topology
+    from .model import Model
+
+    default = next(f.default for f in dataclasses.fields(Model) if f.name == "incident_capacity")
+    reach = r_cut + skin + 2.0  # centre distance of units with nodes within r_cut + skin
+    r = min(rows, 2 * math.ceil(reach / (SQRT3 + row_gap)) + 1)
+    c = min(cols, 2 * math.ceil(reach / 3.0) + 1)
+    topo = build_topology(r, c, row_gap=row_gap, r_cut=r_cut)
+    pairs = topo.candidate_pairs(r_cut + skin)
+    need = int(np.bincount(pairs.ravel(), minlength=topo.n_perimeter).max()) if len(pairs) else 0
+    return max(default, need)
 
 
 def _demo(args) -> int:
@@ -113,6 +210,12 @@ def _demo(args) -> int:
 
     model, params = model_and_params(args)
     validate(params)
+    if args.steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    # about 10 records: the largest divisor of --steps not above steps // 10
+    record_every = max(d for d in range(1, max(1, args.steps // 10) + 1) if args.steps % d == 0)
     folder = io.open_run_folder(args.out, "demo", vars_for_manifest(args))
     topo = model.topology
     reading = "intra springs count" if topo.intra_counts else "intra springs not counted"
@@ -127,7 +230,7 @@ def _demo(args) -> int:
     prepared = {k: int(v) for k, v in bond_counts(state.bonds).items()}
     print(f"after preparation (P = {params.P}): {prepared}  [{time.perf_counter() - t0:.1f} s]")
     t0 = time.perf_counter()
-    state, traj = run(model, state, params, args.steps, record_every=args.steps // 10,
+    state, traj = run(model, state, params, args.steps, record_every=record_every,
                       observables=("time", "n_total", "n_stable", "n_labile"), progress=True)
     wall = time.perf_counter() - t0
     final = {k: int(v) for k, v in bond_counts(state.bonds).items()}
@@ -152,6 +255,8 @@ def _draw(args) -> int:
     from .scenes.prepare import prepare
 
     model, params = model_and_params(args)
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
     folder = io.open_run_folder(args.out, "draw", vars_for_manifest(args), resume=True)
     state = init_state(model, args.seed)
     if not args.unprepared:

@@ -1,9 +1,11 @@
 """Run folders: ``result.json`` (parameters, versions, seeds, numbers), arrays in ``.npz``.
 
-A run folder belongs to one command with one set of options. Writing is atomic
-(write to a temporary file, then rename), so an interrupted run never leaves a
-half-written result; :func:`open_run_folder` with ``resume=True`` refuses a folder
-written by a different command or with different options.
+A run folder belongs to one command with one set of options, recorded in its manifest
+``run.json``; nothing in a folder is trusted without it. Writing is atomic (write to a
+temporary file, then rename), so an interrupted run never leaves a half-written result;
+:func:`open_run_folder` refuses a non-empty folder without a manifest, a folder that
+already holds a run (without ``resume``), and, with ``resume=True``, a folder written by
+a different command or with different options.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ import json
 import os
 import platform
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +26,8 @@ RESULT = "result.json"
 
 
 class RunFolderError(ValueError):
-    """A run folder cannot be used as asked (exists, or belongs to another command)."""
+    """A run folder cannot be used as asked (a file, not empty without a manifest, holds a
+    run, belongs to another command or options, or a manifest or part is damaged)."""
 
 
 def source_commit() -> str | None:
@@ -120,20 +125,25 @@ def open_run_folder(
 ) -> Path:
     """Create (or, with ``resume``, reopen) the run folder of ``command`` with ``options``.
 
-    Raises :class:`RunFolderError` if the folder already holds a run and ``resume`` is
-    false (nothing is overwritten), or if ``resume`` is true and the folder was written
-    by another command or with other options.
+    Raises :class:`RunFolderError` (one line naming the folder and what to do) if
+    ``path`` is a file or cannot be created or written; if it is a non-empty folder
+    without a run manifest (its contents belong to no known run, so nothing in it is
+    used); if it already holds a run and ``resume`` is false (nothing is overwritten);
+    if ``resume`` is true and the folder was written by another command or with other
+    options; or if its manifest cannot be read.
     """
     path = Path(path)
     manifest = path / MANIFEST
     record = {"command": command, "options": to_jsonable(options)}
+    if path.exists() and not path.is_dir():
+        raise RunFolderError(f"--out {path} is a file, not a run folder; choose another --out")
     if manifest.exists():
         if not resume:
             raise RunFolderError(
                 f"run folder {path} already holds a run; pass --resume to continue it "
                 "or choose another --out"
             )
-        old = read_json(manifest)
+        old = read_manifest(path)
         if old.get("command") != command:
             raise RunFolderError(
                 f"run folder {path} belongs to command {old.get('command')!r}, not {command!r}"
@@ -147,12 +157,44 @@ def open_run_folder(
             raise RunFolderError(
                 f"run folder {path} was written with different options ({', '.join(diff)})"
             )
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise RunFolderError(f"run folder {path} is not writable; cannot continue it")
         return path
-    if resume and path.exists() and any(path.iterdir()):
-        raise RunFolderError(f"--resume given but {path} holds no run manifest ({MANIFEST})")
-    path.mkdir(parents=True, exist_ok=True)
-    write_json(manifest, {**record, "versions": versions()})
+    try:
+        non_empty = path.exists() and any(path.iterdir())
+    except OSError as exc:
+        raise RunFolderError(f"cannot read --out {path}: {exc.strerror or exc}") from None
+    if non_empty:
+        what = "--resume given but" if resume else "--out"
+        raise RunFolderError(
+            f"{what} {path} is not empty and holds no run manifest ({MANIFEST}), so it is "
+            "no run folder and nothing in it is used; choose another --out, or empty or "
+            "delete that folder"
+        )
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        write_json(manifest, {**record, "versions": versions()})
+    except OSError as exc:
+        raise RunFolderError(
+            f"cannot create run folder {path}: {exc.strerror or exc}; choose another --out"
+        ) from None
     return path
+
+
+def read_manifest(folder: str | Path) -> dict[str, Any]:
+    """The manifest (``run.json``) of a run folder; :class:`RunFolderError` naming the file
+    if it cannot be read or is not a manifest."""
+    manifest = Path(folder) / MANIFEST
+    try:
+        old = read_json(manifest)
+    except (OSError, ValueError) as exc:  # json.JSONDecodeError and UnicodeDecodeError
+        raise RunFolderError(f"run manifest {manifest} cannot be read ({exc}); delete the "
+                             "folder to start again or choose another --out") from None
+    if not isinstance(old, dict) or not isinstance(old.get("options", {}), dict):
+        raise RunFolderError(f"run manifest {manifest} is not a run manifest (no command and "
+                             "options); delete the folder to start again or choose another "
+                             "--out")
+    return old
 
 
 # --- sweeps: one file per finished part, so that --resume loses nothing --------------
@@ -171,12 +213,22 @@ def save_part(folder: str | Path, name: str, arrays: dict[str, Any]) -> Path:
 
 
 def load_part(folder: str | Path, name: str) -> dict[str, np.ndarray] | None:
-    """The arrays of part ``name`` if it was finished before (``--resume``), else None."""
+    """The arrays of part ``name`` if it was finished before (``--resume``), else None.
+
+    A part that cannot be read (truncated, empty, not an ``.npz``) raises
+    :class:`RunFolderError` naming the file.
+    """
     path = part_path(folder, name)
     if not path.exists():
         return None
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zlib.error) as exc:
+        raise RunFolderError(
+            f"finished part {path} is damaged ({type(exc).__name__}: {exc}); delete that "
+            "file and rerun with --resume to recompute it"
+        ) from None
 
 
 def sweep_part(folder: str | Path, name: str, compute) -> tuple[dict[str, np.ndarray], bool]:

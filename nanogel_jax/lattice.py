@@ -5,14 +5,14 @@ A gel unit is a hexagon of 7 nodes: centre (local index 0) and six perimeter nod
 a vertex pointing along x. Its 12 intra springs (6 spokes, 6 ring edges) all rest at
 :math:`\Delta` and never break, so they are implicit in the dense ``(units, 7, 2)``
 position layout. Units sit in rows: centre spacing 3 along x, and a gap ``row_gap``
-(default 1.3) between the facing perimeter nodes of adjacent rows (MODEL.md s.3,
+(default 1.3) between the facing perimeter nodes of adjacent rows (docs/model.md s.3,
 open point: we read "vertical spacing 1.3" as that gap), so the row pitch is
 :math:`\sqrt{3} + 1.3`.
 
 Indexing: unit ``u = row * cols + col``; perimeter index ``p = 6 u + (k - 1)`` for
 local node ``k`` in 1..6. Inter-unit bonds only ever join perimeter nodes.
 
-Valence cap (MODEL.md s.2, open point): each node subtends at most ``valence = 5``
+Valence cap (docs/model.md s.2, open point): each node subtends at most ``valence = 5``
 interactions. Default reading (``intra_counts=False``): the cap counts inter-unit
 bonds only, so a perimeter node may hold **5** of them; the only reading under which
 the dual-crosslinked sample fractures later than the all-stable one
@@ -147,7 +147,7 @@ def build_topology(
     pick_order: str = "shortest",
     r_cut: float = 2.0,
 ) -> Topology:
-    """Build the static topology of a ``rows x cols`` sample (MODEL.md s.3).
+    """Build the static topology of a ``rows x cols`` sample (docs/model.md s.3).
 
     Raises ``ValueError`` (naming the argument and its range) for rows or cols < 1,
     a non-positive row gap, a valence that leaves no inter-unit bond, an unknown pick

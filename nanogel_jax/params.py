@@ -98,7 +98,7 @@ class Params:
 # (lower, upper, lower_inclusive, upper_inclusive) for every field.
 _RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "kappa": (0.0, math.inf, False, False),
-    "kappa_inter": (0.0, math.inf, True, False),
+    "kappa_inter": (0.0, math.inf, False, False),
     "r_cut": (1.0, math.inf, False, False),
     "r0": (0.0, math.inf, True, False),
     "U0_labile": (-math.inf, math.inf, False, False),

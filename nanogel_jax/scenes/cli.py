@@ -33,10 +33,15 @@ DEFAULT_RATES = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
 
 
 def _check_seeds(args) -> list[int]:
+    """Check the realisation options (--seeds, --seed0, --n-equilibrate); the seed
+    offsets ``0 .. seeds - 1``."""
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1 (realisations per point), got {args.seeds}")
     if args.seed0 < 0:
         raise ValueError(f"--seed0 must be >= 0, got {args.seed0}")
+    if args.n_equilibrate is not None and args.n_equilibrate < 0:
+        raise ValueError(f"--n-equilibrate must be >= 0 (0: no equilibration), got "
+                         f"{args.n_equilibrate}")
     return list(range(args.seeds))
 
 
@@ -87,8 +92,24 @@ def _progress_bar(args, total, desc):
 
 
 def _stretch_config(args):
+    """The :class:`Stretch` of the options; ``ValueError`` naming the options for values
+    that cannot give a fracture strain (non-finite, no record before --max-strain, or no
+    room to confirm a fracture before it)."""
+    import math
+
     from .stretch import Stretch
 
+    for name in ("max_strain", "record_strain", "confirm_strain"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {v}")
+    if args.record_strain > args.max_strain:
+        raise ValueError(f"--record-strain ({args.record_strain:g}) must not exceed "
+                         f"--max-strain ({args.max_strain:g})")
+    if args.confirm_strain >= args.max_strain:
+        raise ValueError(f"--confirm-strain ({args.confirm_strain:g}) must be below "
+                         f"--max-strain ({args.max_strain:g}): a fracture is confirmed only "
+                         "by that much further pull before the end")
     return Stretch(max_strain=args.max_strain, record_strain=args.record_strain,
                    confirm_strain=args.confirm_strain)
 

@@ -157,7 +157,6 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     Returns ``(bonds, neighbours, error_bits)``.
     """
     n_units = positions.shape[0]
-    Np = n_units * N_PERIM
     C = bonds.capacity
     M = bonds.incident_capacity
     px, py = potentials.perimeter_components(positions)

@@ -24,7 +24,6 @@ Before step 2 (the equilibration of step 1) every pair is labile in both reading
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 
 from . import draws
 

@@ -161,10 +161,6 @@ def check_model_options(args, params: Params) -> None:
         raise ValueError(f"--row-gap must be a finite number > 0, got {args.row_gap}")
     if not (math.isfinite(args.skin) and args.skin >= 0):
         raise ValueError(f"--skin must be a finite number >= 0, got {args.skin}")
-    if not params.kappa_inter > 0:
-        # kappa_inter = 0 makes the attempt frequency sqrt(kappa_inter/m) zero: the Bell
-        # rates are non-finite at step 0
-        raise ValueError(f"--kappa_inter must be > 0, got {params.kappa_inter}")
     limit = dt_limit(args.integrator, params.kappa, params.mobility)
     if not params.dt < limit:
         raise ValueError(

@@ -41,7 +41,8 @@ def triple32(x):
 def hash_bits(key, step, n: int, stream: int = 0):
     """``n`` pseudo-random uint32 words for ``(key, step)``; ``stream`` selects a substream."""
     key = jnp.asarray(key, jnp.uint32)
-    s = triple32(jnp.asarray(step).astype(jnp.uint32) ^ key[0] ^ jnp.uint32((stream * _GOLDEN) & 0xFFFFFFFF))
+    salt = jnp.uint32((stream * _GOLDEN) & 0xFFFFFFFF)
+    s = triple32(jnp.asarray(step).astype(jnp.uint32) ^ key[0] ^ salt)
     x = jnp.arange(n, dtype=jnp.uint32) * jnp.uint32(_GOLDEN) + s
     return triple32(triple32(x) ^ key[1])
 

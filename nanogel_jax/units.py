@@ -31,6 +31,8 @@ stress normalisation use, so a stated number has two readings (:data:`UNITS`):
 
 from __future__ import annotations
 
+import functools
+
 import jax
 
 UNITS = ("intra", "bond")
@@ -59,46 +61,35 @@ def bond_ratio(params):
     return r
 
 
-def speed_to_model(v, units: str, params):
-    r"""V in :math:`d/\tau` from V in the reading: :math:`V_\tau = r V_{\tau_{bond}}`."""
+# model value = stated value * r**power in the "bond" reading
+_POWER = {"speed": 1, "stress": 1, "time": -1}
+
+
+def to_model(quantity: str, value, units: str, params):
+    r"""``value`` of ``quantity`` (``"speed"``, ``"stress"``, ``"time"``) stated in the
+    reading ``units``, in the model's reading: :math:`V_\tau = r V_{\tau_{bond}}`,
+    :math:`\sigma/\kappa = r\,\sigma/\kappa_{bond}`, :math:`t_\tau = t_{\tau_{bond}}/r`
+    (the identity, the same object, for ``"intra"``)."""
     if validate_units(units) == "intra":
-        return v
-    return v * bond_ratio(params)
+        return value
+    r = bond_ratio(params)
+    return value * r if _POWER[quantity] > 0 else value / r
 
 
-def speed_from_model(v, units: str, params):
-    r"""V in the reading from V in :math:`d/\tau`: :math:`V_{\tau_{bond}} = V_\tau / r`."""
+def from_model(quantity: str, value, units: str, params):
+    """The inverse of :func:`to_model`: a model value in the reading ``units``."""
     if validate_units(units) == "intra":
-        return v
-    return v / bond_ratio(params)
+        return value
+    r = bond_ratio(params)
+    return value / r if _POWER[quantity] > 0 else value * r
 
 
-def stress_to_model(sigma, units: str, params):
-    r""":math:`\sigma/\kappa` from the reading: :math:`\sigma/\kappa = r\,\sigma/\kappa_{bond}`."""
-    if validate_units(units) == "intra":
-        return sigma
-    return sigma * bond_ratio(params)
-
-
-def stress_from_model(sigma, units: str, params):
-    r"""The reading from :math:`\sigma/\kappa`: :math:`\sigma/\kappa_{bond} = (\sigma/\kappa)/r`."""
-    if validate_units(units) == "intra":
-        return sigma
-    return sigma / bond_ratio(params)
-
-
-def time_to_model(t, units: str, params):
-    r"""t in :math:`\tau` from t in the reading: :math:`t_\tau = t_{\tau_{bond}} / r`."""
-    if validate_units(units) == "intra":
-        return t
-    return t / bond_ratio(params)
-
-
-def time_from_model(t, units: str, params):
-    r"""t in the reading from t in :math:`\tau`: :math:`t_{\tau_{bond}} = r\, t_\tau`."""
-    if validate_units(units) == "intra":
-        return t
-    return t * bond_ratio(params)
+speed_to_model = functools.partial(to_model, "speed")
+speed_from_model = functools.partial(from_model, "speed")
+stress_to_model = functools.partial(to_model, "stress")
+stress_from_model = functools.partial(from_model, "stress")
+time_to_model = functools.partial(to_model, "time")
+time_from_model = functools.partial(from_model, "time")
 
 
 def factors(units: str, params) -> dict[str, float]:
@@ -116,6 +107,6 @@ def labels(units: str, tex: bool = False) -> dict[str, str]:
     return {k: _TEX[v] for k, v in names.items()} if tex else dict(names)
 
 
-__all__ = ["UNITS", "bond_ratio", "factors", "labels", "speed_from_model", "speed_to_model",
-           "stress_from_model", "stress_to_model", "time_from_model", "time_to_model",
-           "validate_units"]
+__all__ = ["UNITS", "bond_ratio", "factors", "from_model", "labels", "speed_from_model",
+           "speed_to_model", "stress_from_model", "stress_to_model", "time_from_model",
+           "time_to_model", "to_model", "validate_units"]

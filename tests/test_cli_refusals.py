@@ -97,7 +97,7 @@ BAD = [
     (["--skin", "-0.1"], ["--skin", ">= 0"]),
     (["--row-gap", "inf"], ["--row-gap", "finite"]),
     (["--row-gap", "0"], ["--row-gap", "> 0"]),
-    (["--kappa_inter", "0"], ["--kappa_inter", "> 0"]),
+    (["--kappa_inter", "0"], ["kappa_inter", "(0, inf)"]),
     (["--dt", "5"], ["--dt 5", "stability limit", "rk4"]),
     (["--integrator", "euler", "--dt", "0.2"], ["--dt 0.2", "stability limit", "euler"]),
     (["--kappa", "10", "--dt", "0.05"], ["--dt 0.05", "stability limit", "--kappa 10"]),
@@ -114,20 +114,13 @@ STRETCH_BAD = [
 ]
 
 
-@pytest.mark.parametrize("command", sorted(SCENES))
-@pytest.mark.parametrize("bad, words", BAD, ids=[" ".join(b) for b, _ in BAD])
-def test_bad_model_options_are_refused_before_the_run_folder(tmp_path, capsys, command, bad,
-                                                             words):
-    out = tmp_path / "run"
-    assert main([*SCENES[command], *bad, "--out", str(out)]) == 2
-    _one_error_line(capsys, *words)
-    assert not out.exists()
+CASES = ([(c, bad, words) for c in sorted(SCENES) for bad, words in BAD]
+         + [(c, bad, words) for c in ("stretch", "rate-sweep") for bad, words in STRETCH_BAD])
 
 
-@pytest.mark.parametrize("command", ["stretch", "rate-sweep"])
-@pytest.mark.parametrize("bad, words", STRETCH_BAD, ids=[" ".join(b) for b, _ in STRETCH_BAD])
-def test_bad_strain_options_are_refused_before_the_run_folder(tmp_path, capsys, command, bad,
-                                                              words):
+@pytest.mark.parametrize("command, bad, words", CASES,
+                         ids=[f"{c} {' '.join(b)}" for c, b, _ in CASES])
+def test_bad_options_are_refused_before_the_run_folder(tmp_path, capsys, command, bad, words):
     out = tmp_path / "run"
     assert main([*SCENES[command], *bad, "--out", str(out)]) == 2
     _one_error_line(capsys, *words)
@@ -137,7 +130,7 @@ def test_bad_strain_options_are_refused_before_the_run_folder(tmp_path, capsys, 
 @pytest.mark.parametrize("argv, words", [
     (["demo", "--rows", "2", "--cols", "3", "--steps", "0"], ["--steps", ">= 1"]),
     (["demo", "--rows", "2", "--cols", "3", "--skin", "inf"], ["--skin", "finite"]),
-    (["draw", "--rows", "2", "--cols", "3", "--kappa_inter", "0"], ["--kappa_inter", "> 0"]),
+    (["draw", "--rows", "2", "--cols", "3", "--kappa_inter", "0"], ["kappa_inter", "(0, inf)"]),
     (["draw", "--rows", "2", "--cols", "3", "--kappa", "-1"], ["kappa", "outside"]),
     (["preparation", *TINY, "--n-equilibrate=-1"], ["--n-equilibrate", ">= 0"]),
 ])

@@ -44,3 +44,34 @@ def test_reform_off_compiles_no_candidate_refresh_and_free_compiles_no_clamp():
     frozen, _ = _primitives(ng.make_model(2, 3, loading="free", kinetics=False))
     assert len(frozen) < len(without)
     assert "cond" not in frozen
+
+
+def test_a_sweep_compiles_as_much_as_one_point(tmp_path):
+    """`nanogel weibull` over 3 P x 3 stresses x 2 seeds compiles the same number of XLA
+    programs as over 1 P x 1 stress x 2 seeds: the preparation and the constant-stress
+    run compile once per command, whatever P, sigma and the seeds."""
+    from jax import monitoring
+
+    from nanogel_jax.cli import main
+
+    compiles = [0]
+
+    def count(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles[0] += 1
+
+    monitoring.register_event_duration_secs_listener(count)
+    base = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40", "--check-every", "20",
+            "--n-equilibrate", "20", "--seeds", "2", "--no-progress"]
+
+    def programs(*sweep, out):
+        before = compiles[0]
+        assert main([*base, *sweep, "--out", str(tmp_path / out)]) == 0
+        return compiles[0] - before
+
+    programs("--P", "0.8", "--stress", "0.1", out="warm-up")  # one-off compiles of jax-md
+    one = programs("--P", "0.8", "--stress", "0.1", out="one")
+    sweep = programs("--P", "0.7", "--P", "0.8", "--P", "0.9", "--stress", "0.05",
+                     "--stress", "0.1", "--stress", "0.2", out="sweep")
+    assert one > 0  # a new command builds a new model, whose programs compile once
+    assert sweep == one, (one, sweep)

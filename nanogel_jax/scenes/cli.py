@@ -76,8 +76,10 @@ def _prepared_batch(model, params, seeds, args):
     from ..scenes.prepare import prepare
 
     state = stack_states([init_state(model, s) for s in seeds])
-    return prepare(model.replace(loading="free"), state, params,
-                   n_equilibrate=args.n_equilibrate, notch=_notch(args))
+    # prepare() equilibrates on the model's own cached unloaded twin: one compile for
+    # every point of a sweep
+    return prepare(model, state, params, n_equilibrate=args.n_equilibrate,
+                   notch=_notch(args))
 
 
 def _progress_bar(args, total, desc):

@@ -83,8 +83,7 @@ def model_and_params(args, loading: str = "free", **overrides):
     Every option is checked first (:func:`check_model_options`), so a refused command
     compiles nothing and writes nothing. ``--r_cut`` sets both the traced cut-off
     (``Params.r_cut``) and the static one of the topology (the initial bonds and the
-    candidate pairs), so the two always agree; the incident slots per node are sized to
-    the candidate pairs of the undeformed sample.
+    candidate pairs), so the two always agree.
     """
     import jax
 
@@ -108,9 +107,6 @@ def model_and_params(args, loading: str = "free", **overrides):
         loading=loading, r_cut=float(params.r_cut),
     )
     options.update(overrides)
-    if "incident_capacity" not in options:
-        options["incident_capacity"] = incident_capacity_for(
-            args.rows, args.cols, **{k: options[k] for k in ("row_gap", "r_cut", "skin")})
     model = make_model(args.rows, args.cols, **options)
     return model, params
 
@@ -168,29 +164,6 @@ def check_model_options(args, params: Params) -> None:
             f"integrator ({limit:.4g} at --kappa {params.kappa:g} and --mobility "
             f"{params.mobility:g}: dt < {STABILITY_LIMIT[args.integrator]:.4g} / "
             f"({_hexagon_stiffest_rate():.4g} mobility kappa)); the run would diverge")
-
-
-def incident_capacity_for(rows: int, cols: int, row_gap: float, r_cut: float,
-                          skin: float) -> int:
-    """Incident slots per perimeter node that the candidate pairs of the undeformed
-    ``rows x cols`` sample need (at least the model's default of 8).
-
-    Counted on a sample just large enough to hold the neighbourhood of one unit (the
-    lattice is translation invariant, so its centre has the most candidates).
-    """
-    import numpy as np
-
-    from .lattice import SQRT3, build_topology
-    from .model import Model
-
-    default = next(f.default for f in dataclasses.fields(Model) if f.name == "incident_capacity")
-    reach = r_cut + skin + 2.0  # centre distance of units with nodes within r_cut + skin
-    r = min(rows, 2 * math.ceil(reach / (SQRT3 + row_gap)) + 1)
-    c = min(cols, 2 * math.ceil(reach / 3.0) + 1)
-    topo = build_topology(r, c, row_gap=row_gap, r_cut=r_cut)
-    pairs = topo.candidate_pairs(r_cut + skin)
-    need = int(np.bincount(pairs.ravel(), minlength=topo.n_perimeter).max()) if len(pairs) else 0
-    return max(default, need)
 
 
 def _demo(args) -> int:

@@ -68,7 +68,8 @@ class Model:
         skin: candidates are kept up to :math:`r_c + \\text{skin}`.
         slot_capacity: bond slots (default: 1.5 x the initial pairs, rounded up to 64;
             preparation of a 12x15 sample needs about 1.3 x).
-        incident_capacity: slots per perimeter node.
+        incident_capacity: slots per perimeter node (default: the most candidate pairs
+            of a node in the undeformed sample, at least 8; it grows on overflow).
         rng: ``"hash"`` (default, counter-based, fused) or ``"threefry"`` (jax.random).
     """
 
@@ -84,7 +85,7 @@ class Model:
     refresh_every: int = 1
     skin: float = 0.2
     slot_capacity: int | None = None
-    incident_capacity: int = 8
+    incident_capacity: int | None = None
     rng: str = "hash"
 
     def __post_init__(self):
@@ -106,12 +107,16 @@ class Model:
             raise ValueError(f"refresh_every must be an integer >= 1, got {self.refresh_every!r}")
         if not self.skin >= 0:
             raise ValueError(f"skin must be >= 0, got {self.skin}")
+        pairs = self.topology.candidate_pairs(self.r_keep)
+        if self.incident_capacity is None:
+            need = int(np.bincount(pairs.ravel()).max()) if len(pairs) else 0
+            object.__setattr__(self, "incident_capacity", max(8, need))
         if not (isinstance(self.incident_capacity, int) and self.incident_capacity >= 1):
             raise ValueError(f"incident_capacity must be an integer >= 1, got "
                              f"{self.incident_capacity!r}")
         if self.slot_capacity is None:
-            n = len(self.topology.candidate_pairs(self.r_keep))
-            object.__setattr__(self, "slot_capacity", max(64, 64 * math.ceil(1.5 * n / 64)))
+            object.__setattr__(self, "slot_capacity",
+                               max(64, 64 * math.ceil(1.5 * len(pairs) / 64)))
 
     def replace(self, **changes) -> Model:
         return dataclasses.replace(self, **changes)

@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "nanogel_jax.scenes.cli",
     "nanogel_jax.gradients.cli",
     "nanogel_jax.reproduce",
+    "nanogel_jax.experiments.readings",
 )
 
 

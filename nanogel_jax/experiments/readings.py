@@ -16,8 +16,10 @@ folder under ``--out``, default ``runs/readings``):
 
 Usage::
 
-    python -m nanogel_jax.experiments.readings run validation [--only NAME]
-    python -m nanogel_jax.experiments.readings report
+    nanogel readings run validation [--only NAME]
+    nanogel readings report [--figures FOLDER]
+
+(``python -m nanogel_jax.experiments.readings`` is the same).
 
 Every pull resumes from its last chunk when rerun.
 """
@@ -197,26 +199,48 @@ def decision_table(folder: Path) -> str:
     return "\n".join(rows)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m nanogel_jax.experiments.readings",
-                                 description=__doc__.split("\n\n")[0])
-    sub = ap.add_subparsers(dest="command", required=True)
+def _add_arguments(ap: argparse.ArgumentParser) -> None:
+    sub = ap.add_subparsers(dest="action", required=True)
     r = sub.add_parser("run", help="run (or resume) a plan's pulls")
     r.add_argument("plan", choices=sorted(plans()))
     r.add_argument("--only", action="append", help="run only these names (repeatable)")
-    r.add_argument("--out", default="runs/readings")
-    r.add_argument("--progress", action="store_true")
+    r.add_argument("--out", default="runs/readings", help="folder of the pulls' folders")
+    r.add_argument("--progress", action="store_true", help="a progress bar per pull")
     s = sub.add_parser("report", help="print the finished pulls, the validation table and "
                        "the decision table; draw each pull's figure")
-    s.add_argument("--out", default="runs/readings")
+    s.add_argument("--out", default="runs/readings", help="folder of the pulls' folders")
     s.add_argument("--figures", help="folder for one PNG per finished pull")
-    args = ap.parse_args(argv)
+
+
+def register(subparsers) -> None:
+    """``nanogel readings run PLAN`` / ``nanogel readings report``."""
+    from ..cli import Formatter
+
+    p = subparsers.add_parser("readings", formatter_class=Formatter,
+                              description=__doc__.split("\n\n")[0] + " Plans: validation "
+                              "(the fast setting against RK4 at slow pulls) and headline "
+                              "(12x15 at V = 1e-3 in each chemistry and units reading); "
+                              "docs/reproduction.md.",
+                              help="the open readings put to the publication's experiments "
+                              "(paired pulls, resumable)")
+    _add_arguments(p)
+    p.set_defaults(func=_run)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m nanogel_jax.experiments.readings",
+                                 description=__doc__.split("\n\n")[0])
+    _add_arguments(ap)
+    return _run(ap.parse_args(argv))
+
+
+def _run(args) -> int:
     out = Path(args.out)
-    if args.command == "run":
+    if args.action == "run":
         todo = plans()[args.plan]
         unknown = set(args.only or ()) - set(todo)
         if unknown:
-            raise SystemExit(f"--only: unknown names {sorted(unknown)}; plan {args.plan!r} "
+            raise ValueError(f"--only: unknown names {sorted(unknown)}; plan {args.plan!r} "
                              f"has {sorted(todo)}")
         for name, exp in todo.items():
             if args.only and name not in args.only:

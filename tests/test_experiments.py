@@ -1,0 +1,80 @@
+"""Experiments as data: a paired pull is validated, converts its units, resumes from its
+checkpoint with the numbers of an uninterrupted run, and its claims read its records."""
+
+import json
+
+import numpy as np
+import pytest
+
+from nanogel_jax import io
+from nanogel_jax.experiments import pull
+from nanogel_jax.experiments.pull import PairedPull, run_pull
+from nanogel_jax.experiments.readings import plans, stretch_claims
+
+TINY = PairedPull(3, 4, 5e-3, seeds=(0, 1), max_strain=0.1, integrator="euler", dt=0.04)
+
+
+@pytest.mark.parametrize("change, word", [
+    ({"units": "kappa"}, "units"), ({"speed": 0.0}, "speed"), ({"P": (0.8, 0.8)}, "P"),
+    ({"dt": -1.0}, "dt"),
+])
+def test_a_pull_is_refused_before_it_runs(change, word):
+    with pytest.raises(ValueError, match=word):
+        PairedPull(**{**TINY.to_dict(), **change, "seeds": (0,), "P": change.get("P", (0.8, 1.0)),
+                      "params": ()})
+
+
+def test_bond_units_convert_the_stated_speed():
+    bond = PairedPull(12, 15, 1e-3, units="bond")
+    assert bond.model_speed == pytest.approx(1e-3 / 6)
+    assert PairedPull(12, 15, 1e-3).model_speed == 1e-3
+    # every plan's pulls are valid configurations with distinct folders
+    names = [n for plan in plans().values() for n in plan]
+    assert len(names) == len(set(names))
+
+
+def test_interrupted_pull_resumes_bit_identical(tmp_path, monkeypatch):
+    whole = run_pull(TINY, tmp_path / "whole")
+    stretch = pull.run_stretch
+
+    class Interrupt(Exception):
+        pass
+
+    def interrupted(*args, on_chunk=None, **kwargs):
+        calls = []
+
+        def stop_after_two(state, parts, done):
+            on_chunk(state, parts, done)
+            calls.append(done)
+            if len(calls) == 2:
+                raise Interrupt
+
+        return stretch(*args, on_chunk=stop_after_two, **kwargs)
+
+    monkeypatch.setattr(pull, "run_stretch", interrupted)
+    with pytest.raises(Interrupt):
+        run_pull(TINY, tmp_path / "resumed")
+    assert (tmp_path / "resumed" / pull.CHECKPOINT).exists()
+    assert not (tmp_path / "resumed" / io.RESULT).exists()
+    monkeypatch.setattr(pull, "run_stretch", stretch)
+    resumed = run_pull(TINY, tmp_path / "resumed")
+    with np.load(tmp_path / "whole" / "records.npz") as a, \
+            np.load(tmp_path / "resumed" / "records.npz") as b:
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert json.dumps(resumed["per_P"]) == json.dumps(whole["per_P"])  # NaN-safe
+    with pytest.raises(io.RunFolderError):  # a folder holds one experiment
+        run_pull(PairedPull(3, 4, 4e-3, seeds=(0, 1), max_strain=0.1),
+                 _unfinished_copy(tmp_path))
+    with np.load(tmp_path / "whole" / "records.npz") as data:
+        claims = stretch_claims(whole, {k: data[k] for k in data.files})
+    assert claims["stable_only_loses"] == {"max_gain": 0, "max_labile": 0}
+    assert np.isfinite(claims["later"]["mean"])
+
+
+def _unfinished_copy(tmp_path):
+    """A folder holding another experiment's configuration and no result."""
+    folder = tmp_path / "other"
+    folder.mkdir()
+    io.write_json(folder / pull.CONFIG, TINY.to_dict())
+    return folder

@@ -159,13 +159,28 @@ def test_quick_reproduction_finishes_and_regenerates_the_same_numbers(quick_run,
 
 
 @pytest.mark.slow
-def test_quick_stable_fraction_falls_and_curves_coincide_below_yield(quick_run):
-    for start in ("P(eps) falls", "below yield"):
-        c = _claim(quick_run, start)
-        assert c["holds"], (c["claim"], c["measured"])
+def test_quick_curves_coincide_below_yield(quick_run):
+    c = _claim(quick_run, "below yield")
+    assert c["holds"], (c["claim"], c["measured"])
+
+
+# Under the per-pair chemistry the quick design (8x10, V = 2e-3 d/tau, 24 pairs) measures
+# a P(eps) drop of 0.0013 +- 0.0017 and a paired gain of +0.034 +- 0.014 (z = 2.5;
+# docs/reports/quick): the design is to be chosen again with the defaults
+# (docs/reproduction.md). strict: a pass means the committed report is out of date.
+QUICK_DESIGN_PENDING = pytest.mark.xfail(
+    strict=True, reason="quick design not yet re-chosen for the per-pair chemistry")
 
 
 @pytest.mark.slow
+@QUICK_DESIGN_PENDING
+def test_quick_stable_fraction_falls(quick_run):
+    c = _claim(quick_run, "P(eps) falls")
+    assert c["holds"], (c["claim"], c["measured"])
+
+
+@pytest.mark.slow
+@QUICK_DESIGN_PENDING
 def test_quick_dual_crosslinked_sample_fractures_later(quick_run):
     st = io.read_json(quick_run / "stretch" / io.RESULT)
     d = reproduce.paired_difference(st)

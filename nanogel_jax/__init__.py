@@ -12,6 +12,7 @@ Quick start::
 __version__ = "0.1.0"
 
 from . import units
+from .checkpoint import load_state, save_state
 from .lattice import Topology, bond_census, build_topology, initial_bonds
 from .model import Model, init_state, make_model, make_step, stack_states
 from .params import Params, validate
@@ -34,11 +35,13 @@ __all__ = [
     "describe_error",
     "draw_sample",
     "init_state",
+    "load_state",
     "initial_bonds",
     "make_model",
     "make_step",
     "prepare",
     "run",
+    "save_state",
     "stack_states",
     "units",
     "validate",

@@ -23,11 +23,10 @@ import math
 import time
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import io, units
+from .. import checkpoint, io, units
 from ..model import init_state, make_model, stack_states
 from ..params import Params, validate
 from ..scenes.prepare import prepare
@@ -100,21 +99,20 @@ def _prepared(exp: PairedPull):
     return prepare(model, state, Params(P=P))
 
 
-def _save_checkpoint(folder: Path, state, parts: list[dict], done: int):
-    leaves = jax.tree_util.tree_leaves(state)
+def _save_checkpoint(folder: Path, model, state, parts: list[dict], done: int):
     records = {f"rec_{k}": np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
-    io.write_npz(folder / CHECKPOINT, done=done, n_parts=len(parts),
-                 **{f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}, **records)
+    io.write_npz(folder / CHECKPOINT, done=done, **checkpoint.state_arrays(model, state),
+                 **records)
 
 
-def _load_checkpoint(folder: Path, template):
+def _load_checkpoint(folder: Path, model):
     with np.load(folder / CHECKPOINT) as data:
-        n = len(jax.tree_util.tree_leaves(template))
-        leaves = [jnp.asarray(data[f"leaf_{i}"]) for i in range(n)]
-        parts = [{k: data[f"rec_{k}"] for k in RECORDED}]
-        done = int(data["done"])
-    state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves)
-    return state, parts, done
+        arrays = {k: data[k] for k in data.files}
+    if "header" not in arrays:  # a checkpoint of the first format: float32 leaves only
+        arrays["header"] = checkpoint.state_arrays(model, init_state(model, 0))["header"]
+    state = checkpoint.state_from_arrays(arrays, model, jnp.float32,
+                                         source=str(folder / CHECKPOINT))
+    return state, [{k: arrays[f"rec_{k}"] for k in RECORDED}], int(arrays["done"])
 
 
 def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dict:
@@ -135,15 +133,14 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
                        integrator=exp.integrator)
     t0 = time.perf_counter()
     if (folder / CHECKPOINT).exists():
-        template = stack_states([init_state(model, s) for _, s in members])
-        start = _load_checkpoint(folder, template)
+        start = _load_checkpoint(folder, model)
         wall0 = float(io.read_json(folder / "wall.json")["wall_s"])
     else:
         start = None
         wall0 = 0.0
 
     def on_chunk(state, parts, done):
-        _save_checkpoint(folder, state, parts, done)
+        _save_checkpoint(folder, model, state, parts, done)
         io.write_json(folder / "wall.json", {"wall_s": wall0 + time.perf_counter() - t0})
 
     state = _prepared(exp) if start is None else start[0]

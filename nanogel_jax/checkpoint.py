@@ -1,0 +1,88 @@
+"""State files: a :class:`~nanogel_jax.state.NetworkState` (one realisation or a batch)
+saved to ``.npz`` and loaded back bit for bit.
+
+A prepared sample can be kept and reused (the 12x15 preparation costs more than a
+short run), and a long run checkpointed. The file holds every array leaf of the state
+and a header: the format version, the package version, the sample (rows x cols) and
+the floating dtype. :func:`load_state` refuses, with a message naming what differs, a
+file of another format version, another sample or another precision than asked for;
+the static parts of the state (the neighbour-list functions) come from the model it is
+loaded for.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import io
+from .model import Model, init_state
+from .state import NetworkState
+
+FORMAT = 1
+
+
+def _header(model: Model, state: NetworkState) -> dict:
+    from . import __version__
+
+    t = model.topology
+    return {"format": FORMAT, "nanogel_jax": __version__, "sample": [t.rows, t.cols],
+            "dtype": jnp.dtype(state.positions.dtype).name,
+            "batch": list(np.shape(state.step)),
+            "leaves": len(jax.tree_util.tree_leaves(state))}
+
+
+def state_arrays(model: Model, state: NetworkState) -> dict[str, np.ndarray]:
+    """The arrays of a state file: ``header`` and one ``leaf_<i>`` per array leaf (to be
+    written with other arrays into one file, as the checkpoints of a pull are)."""
+    if not isinstance(state, NetworkState):
+        raise TypeError(f"state must be a NetworkState, got {type(state).__name__}")
+    leaves = jax.tree_util.tree_leaves(state)
+    return {"header": np.array(json.dumps(_header(model, state))),
+            **{f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}}
+
+
+def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"):
+    """The state of :func:`state_arrays`' output (see :func:`load_state`)."""
+    header = json.loads(str(arrays["header"]))
+    if header.get("format") != FORMAT:
+        raise ValueError(f"{source} has state format {header.get('format')!r}; this "
+                         f"version reads format {FORMAT}")
+    t = model.topology
+    if header["sample"] != [t.rows, t.cols]:
+        raise ValueError(f"{source} holds a {header['sample'][0]}x{header['sample'][1]} "
+                         f"sample, the model is {t.rows}x{t.cols}")
+    want = jnp.dtype(jnp.zeros(()).dtype if dtype is None else dtype).name
+    if header["dtype"] != want:
+        raise ValueError(f"{source} holds a {header['dtype']} state, {want} was asked for "
+                         f"(enable x64 or pass dtype={header['dtype']!r})")
+    treedef = jax.tree_util.tree_structure(init_state(model, 0, want))
+    n = treedef.num_leaves
+    if header["leaves"] != n or any(f"leaf_{i}" not in arrays for i in range(n)):
+        raise ValueError(f"{source} holds {header['leaves']} arrays, a state has {n}")
+    leaves = [jnp.asarray(arrays[f"leaf_{i}"]) for i in range(n)]
+    return jax.tree_util.tree_unflatten(treedef, leaves)
+
+
+def save_state(path: str | Path, model: Model, state: NetworkState) -> Path:
+    """Write ``state`` of ``model`` to ``path`` (atomically; ``.npz``)."""
+    return io.write_npz(path, **state_arrays(model, state))
+
+
+def load_state(path: str | Path, model: Model, dtype=None) -> NetworkState:
+    """The state saved in ``path``, for ``model`` (``dtype``: the precision expected,
+    default the current default float). ``ValueError`` naming the difference when the
+    file does not fit."""
+    path = Path(path)
+    try:
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path} is not a nanogel_jax state file ({exc})") from None
+    if "header" not in arrays:
+        raise ValueError(f"{path} is not a nanogel_jax state file (no header)")
+    return state_from_arrays(arrays, model, dtype, source=str(path))

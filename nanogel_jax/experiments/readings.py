@@ -1,7 +1,8 @@
 r"""The open readings of the model put to the publication's experiments.
 
 Plans (lists of :class:`~nanogel_jax.experiments.pull.PairedPull`, each into its own
-folder under ``--out``, default ``runs/readings``):
+folder under ``--out``, default ``docs/results/readings``, where the finished results
+and the checkpoints of unfinished pulls are committed):
 
 * ``validation``: the fast setting (explicit Euler, :math:`\Delta t = 0.04\tau`, float32)
   against the default (RK4, :math:`\Delta t = 0.01\tau`) on 8x10 samples at
@@ -204,11 +205,11 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
     r = sub.add_parser("run", help="run (or resume) a plan's pulls")
     r.add_argument("plan", choices=sorted(plans()))
     r.add_argument("--only", action="append", help="run only these names (repeatable)")
-    r.add_argument("--out", default="runs/readings", help="folder of the pulls' folders")
+    r.add_argument("--out", default="docs/results/readings", help="folder of the pulls' folders")
     r.add_argument("--progress", action="store_true", help="a progress bar per pull")
     s = sub.add_parser("report", help="print the finished pulls, the validation table and "
                        "the decision table; draw each pull's figure")
-    s.add_argument("--out", default="runs/readings", help="folder of the pulls' folders")
+    s.add_argument("--out", default="docs/results/readings", help="folder of the pulls' folders")
     s.add_argument("--figures", help="folder for one PNG per finished pull")
 
 

@@ -7,42 +7,48 @@ Quick start::
     params = ng.Params(P=0.8)
     state = ng.prepare(model, ng.init_state(model, seed=0), params)
     state, traj = ng.run(model, state, params, 1000, observables=("n_total",))
+
+The names below are imported on first use (PEP 562), so that ``import nanogel_jax``
+and the ``nanogel`` command line start without loading JAX and jax-md until they are
+needed (``nanogel --help`` answers at once; an interrupt during start-up is a clean
+stop).
 """
+
+import importlib
 
 __version__ = "0.1.0"
 
-from . import units
-from .checkpoint import load_state, save_state
-from .lattice import Topology, bond_census, build_topology, initial_bonds
-from .model import Model, init_state, make_model, make_step, stack_states
-from .params import Params, validate
-from .plotting import draw_sample
-from .scenes.prepare import prepare
-from .simulate import NonFiniteError, Trajectory, run
-from .state import BondTable, NetworkState, bond_counts, describe_error
+# public name -> module that defines it
+_EXPORTS = {
+    "load_state": "checkpoint", "save_state": "checkpoint",
+    "Topology": "lattice", "bond_census": "lattice", "build_topology": "lattice",
+    "initial_bonds": "lattice",
+    "Model": "model", "init_state": "model", "make_model": "model", "make_step": "model",
+    "stack_states": "model",
+    "Params": "params", "validate": "params",
+    "draw_sample": "plotting",
+    "prepare": "scenes.prepare",
+    "NonFiniteError": "simulate", "Trajectory": "simulate", "run": "simulate",
+    "BondTable": "state", "NetworkState": "state", "bond_counts": "state",
+    "describe_error": "state",
+}
 
-__all__ = [
-    "BondTable",
-    "Model",
-    "NetworkState",
-    "NonFiniteError",
-    "Params",
-    "Topology",
-    "Trajectory",
-    "bond_census",
-    "bond_counts",
-    "build_topology",
-    "describe_error",
-    "draw_sample",
-    "init_state",
-    "load_state",
-    "initial_bonds",
-    "make_model",
-    "make_step",
-    "prepare",
-    "run",
-    "save_state",
-    "stack_states",
-    "units",
-    "validate",
-]
+__all__ = sorted([*_EXPORTS, "units"])
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    else:
+        try:
+            value = importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted([*globals(), *__all__])

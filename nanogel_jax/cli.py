@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import copy
 import importlib
+import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -58,22 +60,49 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into the same clean stop as Ctrl-C (exit status 143)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one ``nanogel`` command; expected errors give one line and exit status 2, an
+    interrupt (Ctrl-C, or SIGTERM under :func:`entry`) at any point one line and 130
+    (143): every finished part of a sweep is already on disk for ``--resume``."""
     t0 = time.perf_counter()
+    command = "nanogel"
     try:
+        args = build_parser().parse_args(argv)
+        command = f"nanogel {args.command}"
         code = args.func(args)
     except (ValueError, TypeError, FileExistsError, FloatingPointError) as exc:
-        print(f"nanogel {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"nanogel {args.command}: interrupted; rerun with --resume to continue",
+    except KeyboardInterrupt as exc:
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"{command}: {what}; finished parts are kept: rerun with --resume to continue",
               file=sys.stderr)
-        return 130
+        return 143 if isinstance(exc, Terminated) else 130
     if getattr(args, "verbose_time", True):
         print(f"[{args.command}] wall time {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return int(code or 0)
+
+
+def entry() -> None:
+    """The console script: :func:`main` with SIGTERM handled like Ctrl-C. An interrupted
+    command leaves at once after flushing its output (``os._exit``), without the
+    interpreter's teardown, during which the XLA runtime can crash on work it was
+    interrupted in."""
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    code = main()
+    if code in (130, 143):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 def out_dir(path: str | None, default: str) -> Path:
@@ -82,4 +111,4 @@ def out_dir(path: str | None, default: str) -> Path:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

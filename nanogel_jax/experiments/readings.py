@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import io
-from .pull import PairedPull, pull_figure, run_pull
+
+PLANS = ("headline", "validation")
 
 FAST = {"integrator": "euler", "dt": 0.04}
 DEFAULT = {"integrator": "rk4", "dt": 0.01}
@@ -45,7 +46,10 @@ def _tag(setting):
     return f"{setting['integrator']}{setting['dt']:g}"
 
 
-def plans() -> dict[str, dict[str, PairedPull]]:
+def plans() -> dict:
+    """``{plan: {name: PairedPull}}`` for the plans of :data:`PLANS`."""
+    from .pull import PairedPull
+
     validation = {}
     for setting in (FAST, DEFAULT):
         for v in VALIDATION_SPEEDS:
@@ -203,7 +207,7 @@ def decision_table(folder: Path) -> str:
 def _add_arguments(ap: argparse.ArgumentParser) -> None:
     sub = ap.add_subparsers(dest="action", required=True)
     r = sub.add_parser("run", help="run (or resume) a plan's pulls")
-    r.add_argument("plan", choices=sorted(plans()))
+    r.add_argument("plan", choices=PLANS)
     r.add_argument("--only", action="append", help="run only these names (repeatable)")
     r.add_argument("--out", default="docs/results/readings", help="folder of the pulls' folders")
     r.add_argument("--progress", action="store_true", help="a progress bar per pull")
@@ -236,6 +240,8 @@ def main(argv=None) -> int:
 
 
 def _run(args) -> int:
+    from .pull import pull_figure, run_pull
+
     out = Path(args.out)
     if args.action == "run":
         todo = plans()[args.plan]

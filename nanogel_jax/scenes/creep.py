@@ -19,12 +19,13 @@ and notch site (its own seed).
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import simulate
-from ..model import Model
-from ..params import Params
+if TYPE_CHECKING:  # the configuration is read by the command line before JAX is needed
+    from ..model import Model
+    from ..params import Params
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +62,8 @@ def run_creep(model: Model, state, params: Params, config: Creep = Creep(),
     if model.loading != "stress":
         raise ValueError(f"the creep scene needs model.loading='stress', got {model.loading!r}")
     chunk = config.check_every * config.chunk_checks
+    from .. import simulate
+
     state, _ = simulate.run(model, state, params, config.horizon,
                             record_every=config.check_every, chunk_steps=min(chunk,
                                                                              config.horizon),

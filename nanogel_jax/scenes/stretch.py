@@ -37,10 +37,13 @@ import math
 import jax
 import numpy as np
 
-from .. import simulate
-from ..model import Model
-from ..params import Params
+from typing import TYPE_CHECKING
+
 from ..units import stress_from_model
+
+if TYPE_CHECKING:  # the configuration is read by the command line before jax-md is needed
+    from ..model import Model
+    from ..params import Params
 
 # Stress-valued entries of :func:`summarise` (sigma/kappa in the model's reading).
 STRESS_SUMMARIES = ("stress_mean", "stress_std", "drag_stress_mean", "drag_stress_std",
@@ -130,6 +133,8 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         ``(B, n)`` and ``"fracture_strain"`` to ``(B,)``; snapshots is a list of
         ``(number of records so far, state of the member)``.
     """
+    from .. import simulate
+
     if model.loading != "velocity":
         raise ValueError(f"the stretch scene needs model.loading='velocity', got "
                          f"{model.loading!r}")

@@ -1,0 +1,57 @@
+"""Interrupts: Ctrl-C (SIGINT) and SIGTERM stop a sweep with one line and exit status
+130 / 143 at any point, the finished parts stay, and --resume completes the sweep with
+the numbers of an uninterrupted run."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+SWEEP = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40000", "--check-every",
+         "1000", "--n-equilibrate", "20", "--seeds", "2", "--P", "0.8", "--stress", "0.05",
+         "--stress", "0.06", "--stress", "0.07", "--no-progress"]
+
+
+def _start(out):
+    return subprocess.Popen([sys.executable, "-m", "nanogel_jax", *SWEEP, "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _numbers(out):
+    result = json.loads((out / "result.json").read_text())
+    return json.dumps(result["per_P"], sort_keys=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, status, word", [(signal.SIGINT, 130, "interrupted"),
+                                              (signal.SIGTERM, 143, "terminated")])
+def test_interrupted_sweep_exits_cleanly_and_resumes(tmp_path, sig, status, word):
+    whole = tmp_path / "whole"
+    assert _start(whole).wait(timeout=600) == 0
+    out = tmp_path / "cut"
+    proc = _start(out)
+    deadline = time.time() + 600
+    while not list((out / "parts").glob("*.npz")) and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err[-2000:]
+    assert f"{word}; finished parts are kept" in err and "Traceback" not in err, err[-2000:]
+    assert not (out / "result.json").exists()
+    resumed = subprocess.run([sys.executable, "-m", "nanogel_jax", *SWEEP, "--out", str(out),
+                              "--resume"], capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert _numbers(out) == _numbers(whole)
+
+
+@pytest.mark.slow
+def test_interrupt_while_starting_up_is_one_line(tmp_path):
+    proc = _start(tmp_path / "early")
+    time.sleep(3)  # importing jax and jax-md, building the parser
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err, err[-2000:]

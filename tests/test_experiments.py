@@ -9,7 +9,8 @@ import pytest
 from nanogel_jax import io
 from nanogel_jax.experiments import pull
 from nanogel_jax.experiments.pull import PairedPull, run_pull
-from nanogel_jax.experiments.readings import plans, stretch_claims
+from nanogel_jax.experiments.readings import (_relative_difference, fracture_verdict, plans,
+                                             stretch_claims)
 
 TINY = PairedPull(3, 4, 5e-3, seeds=(0, 1), max_strain=0.1, integrator="euler", dt=0.04)
 
@@ -78,3 +79,30 @@ def _unfinished_copy(tmp_path):
     folder.mkdir()
     io.write_json(folder / pull.CONFIG, TINY.to_dict())
     return folder
+
+
+def test_fracture_verdict_has_three_values():
+    """Inside +-5%: passes; wholly outside: fails; straddling a bound: unresolved."""
+    assert fracture_verdict((-0.03, 0.04)) == "passes"
+    assert fracture_verdict((0.06, 0.2)) == "fails"
+    assert fracture_verdict((-0.3, -0.051)) == "fails"
+    assert fracture_verdict((-0.2, 0.3)) == "unresolved"
+    assert fracture_verdict((0.01, 0.08)) == "unresolved"
+    assert fracture_verdict((float("nan"), 0.0)) == "unresolved"
+
+
+def test_relative_difference_interval_is_the_paired_t_interval():
+    """fast = ref * (1 + d) with d of known mean and spread: the interval is
+    mean(d') +- t_{0.975, n-1} sd(d') / sqrt(n), d' = (fast - ref) / mean(ref)."""
+    from scipy import stats
+
+    ref = np.array([0.16, 0.17, 0.15, 0.16, 0.165, 0.155])
+    fast = ref + np.array([0.002, -0.001, 0.003, 0.0, 0.001, -0.002])
+    rel, (lo, hi), n = _relative_difference(fast, ref)
+    d = (fast - ref) / ref.mean()
+    half = stats.t.ppf(0.975, 5) * d.std(ddof=1) / np.sqrt(6)
+    assert n == 6 and rel == pytest.approx(fast.mean() / ref.mean() - 1)
+    assert (lo, hi) == pytest.approx((rel - half, rel + half))
+    # a non-finite member drops out of both arms
+    rel2, _, n2 = _relative_difference(np.append(fast, np.nan), np.append(ref, 0.2))
+    assert n2 == 6 and rel2 == pytest.approx(rel)

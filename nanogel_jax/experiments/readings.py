@@ -6,9 +6,11 @@ and the checkpoints of unfinished pulls are committed):
 
 * ``validation``: the fast setting (explicit Euler, :math:`\Delta t = 0.04\tau`, float32)
   against the default (RK4, :math:`\Delta t = 0.01\tau`) on 8x10 samples at
-  V = 3e-4 and 1.67e-4 d/tau, 8 paired seeds, P = 0.8 and 1. Criteria: the 95% interval
-  of the relative difference of the mean fracture strain (paired by seed) inside
-  +-5%, and the mean stress below the yield strain within 2% of the peak stress.
+  V = 3e-4 and 1.67e-4 d/tau, 8 paired seeds, P = 0.8 and 1 (the default pull at
+  1.67e-4 to strain 0.25 only, past the all-stable fracture). Criteria: the 95% interval
+  of the relative difference of the mean fracture strain (paired by seed, at the common
+  end strain) inside +-5%, and the mean stress below the yield strain within 2% of the
+  peak stress (:func:`validation_table`).
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
@@ -53,8 +55,10 @@ def plans() -> dict:
     validation = {}
     for setting in (FAST, DEFAULT):
         for v in VALIDATION_SPEEDS:
+            # the default at the slowest speed stops past the all-stable fracture (cost)
+            end = 0.25 if setting is DEFAULT and v == min(VALIDATION_SPEEDS) else 0.45
             validation[f"8x10_V{v:g}_{_tag(setting)}"] = PairedPull(
-                8, 10, v, max_strain=0.45, **setting)
+                8, 10, v, max_strain=end, **setting)
     headline = {}
     for units in ("intra", "bond"):
         setting = DEFAULT if units == "intra" else FAST
@@ -82,8 +86,33 @@ def _relative_difference(fast, ref):
     return float(rel), (float(rel - half), float(rel + half)), n
 
 
+TOLERANCE = 0.05  # fracture strain: relative difference of the means
+STRESS_TOLERANCE = 0.02  # mean stress below yield, over the peak
+
+
+def fracture_verdict(ci) -> str:
+    """``passes`` when the 95% interval of the relative difference lies inside
+    +-:data:`TOLERANCE`, ``fails`` when it lies wholly outside, else ``unresolved``
+    (the interval straddles a bound: more seeds would decide)."""
+    lo, hi = ci
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return "unresolved"
+    if -TOLERANCE <= lo and hi <= TOLERANCE:
+        return "passes"
+    if lo > TOLERANCE or hi < -TOLERANCE:
+        return "fails"
+    return "unresolved"
+
+
 def validation_table(folder: Path) -> list[dict]:
-    """One row per speed and P: the fast setting against the default."""
+    """One row per speed and P: the fast setting against the default.
+
+    Fracture strains are compared at the common end strain of the two pulls (a member
+    unfractured by then counts at it), so a default pull stopped early (cost) still
+    checks the fast one up to its end. Kinetic draws differ between integrators (they
+    are keyed by step), so where realisations heal the comparison is statistical: the
+    verdict says ``unresolved`` when the interval is wider than the tolerance.
+    """
     rows = []
     for v in VALIDATION_SPEEDS:
         fast, ref = (folder / f"8x10_V{v:g}_{_tag(s)}" for s in (FAST, DEFAULT))
@@ -91,13 +120,15 @@ def validation_table(folder: Path) -> list[dict]:
             continue
         rf, rr = io.read_json(fast / io.RESULT), io.read_json(ref / io.RESULT)
         with np.load(fast / "records.npz") as a, np.load(ref / "records.npz") as b:
-            sa, sb, ea = a["stress"], b["stress"], a["strain"]
+            sa, sb, ea, eb = a["stress"], b["stress"], a["strain"], b["strain"]
         n_seeds = len(rf["experiment"]["seeds"])
         for k, P in enumerate(rf["experiment"]["P"]):
-            eps_f = rf["per_P"][f"{P:g}"]["fracture_strain"]
-            eps_r = rr["per_P"][f"{P:g}"]["fracture_strain"]
-            rel, ci, n = _relative_difference(eps_f, eps_r)
             sl = slice(k * n_seeds, (k + 1) * n_seeds)
+            end = float(min(ea[sl, -1].max(), eb[sl, -1].max()))
+            eps_f, eps_r = (np.minimum(np.nan_to_num(np.asarray(
+                r["per_P"][f"{P:g}"]["fracture_strain"], float), nan=np.inf), end)
+                for r in (rf, rr))
+            rel, ci, n = _relative_difference(eps_f, eps_r)
             y = float(np.nanmin(rr["per_P"][f"{P:g}"]["yield_strain"]))
             m = min(sa.shape[1], sb.shape[1])
             below = np.asarray(ea)[sl, :m].mean(axis=0) < y
@@ -105,11 +136,13 @@ def validation_table(folder: Path) -> list[dict]:
             peak = float(np.max(mean_b))
             stress_err = float(np.max(np.abs(mean_a - mean_b)[below]) / peak) if below.any() \
                 else float("nan")
-            rows.append({"V": v, "P": P, "n_paired": n, "eps_b_fast": _mean(eps_f),
-                         "eps_b_default": _mean(eps_r), "relative_difference": rel,
-                         "ci95": ci, "stress_error_below_yield": stress_err,
-                         "passes": bool(abs(ci[0]) <= 0.05 and abs(ci[1]) <= 0.05
-                                        and stress_err <= 0.02),
+            verdict = fracture_verdict(ci)
+            rows.append({"V": v, "P": P, "n_paired": n, "compared_to_strain": end,
+                         "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
+                         "relative_difference": rel, "ci95": ci, "fracture_strain": verdict,
+                         "stress_error_below_yield": stress_err,
+                         "stress_passes": bool(stress_err <= STRESS_TOLERANCE),
+                         "passes": bool(verdict == "passes" and stress_err <= STRESS_TOLERANCE),
                          "wall_s": [rf["wall_s"], rr["wall_s"]]})
     return rows
 

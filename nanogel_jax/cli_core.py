@@ -29,8 +29,8 @@ _PARAM_HELP = {
     "mobility": "mobility mu",
     "dt": "time step (tau)",
     "P": "stable fraction assigned at preparation",
-    "stress": "applied tensile stress sigma/kappa (sigma/kappa_bond with --units bond)",
-    "speed": "pulling speed V (d/tau, d = 2 Delta; d/tau_bond with --units bond)",
+    "stress": "applied tensile stress sigma/kappa_bond (sigma/kappa with --units intra)",
+    "speed": "pulling speed V (d/tau_bond, d = 2 Delta; d/tau with --units intra)",
 }
 
 
@@ -69,11 +69,14 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -
     defaults = Params()
     for f in dataclasses.fields(Params):
         multi = f.name in sweep
+        # --dt: None stands for the default of the integrator preset (0.01; 0.04 fast)
+        unset = multi or f.name == "dt"
         g.add_argument(
             f"--{f.name}", type=float, action="append" if multi else "store",
-            default=None if multi else getattr(defaults, f.name),
+            default=None if unset else getattr(defaults, f.name),
             help=_PARAM_HELP[f.name] + (f" (repeatable; default {getattr(defaults, f.name)})"
-                                        if multi else ""),
+                                        if multi else f" (default {defaults.dt:g}; "
+                                        "0.04 with --preset fast)" if f.name == "dt" else ""),
         )
 
 
@@ -91,17 +94,23 @@ def model_and_params(args, loading: str = "free", **overrides):
 
     if args.x64:
         jax.config.update("jax_enable_x64", True)
+    from .presets import check_preset
+
+    preset = check_preset(getattr(args, "preset", "default"), args.integrator, args.dt)
     values = {}
     for f in dataclasses.fields(Params):
         v = getattr(args, f.name)
         values[f.name] = (v[0] if v else getattr(Params(), f.name)) if isinstance(v, list) or \
             v is None else v
+    if args.dt is None:
+        values["dt"] = preset["dt"]
     params = Params(**values)
-    check_model_options(args, params)
+    integrator = preset["integrator"] if args.integrator == "rk4" else args.integrator
+    check_model_options(args, params, integrator)
     options = dict(
         row_gap=args.row_gap, valence=args.valence,
         intra_counts=args.valence_counts_intra, pick_order=args.pick_order,
-        integrator=args.integrator, scheme=args.scheme, reform_law=args.reform_law,
+        integrator=integrator, scheme=args.scheme, reform_law=args.reform_law,
         excluded_volume=args.excluded_volume, chemistry=args.chemistry,
         reform=not args.no_reform, refresh_every=args.refresh_every, skin=args.skin,
         loading=loading, r_cut=float(params.r_cut),
@@ -147,22 +156,25 @@ def dt_limit(integrator: str, kappa: float, mobility: float) -> float:
                                           _hexagon_stiffest_rate())
 
 
-def check_model_options(args, params: Params) -> None:
+def check_model_options(args, params: Params, integrator: str | None = None) -> None:
     """Refuse, with one ``ValueError`` naming the option, the sample, model and parameter
-    values that cannot run (before anything is compiled or written)."""
+    values that cannot run (before anything is compiled or written); ``integrator``
+    defaults to ``--integrator``."""
     from .params import validate
+
+    integrator = integrator or args.integrator
 
     validate(params)
     if not (math.isfinite(args.row_gap) and args.row_gap > 0):
         raise ValueError(f"--row-gap must be a finite number > 0, got {args.row_gap}")
     if not (math.isfinite(args.skin) and args.skin >= 0):
         raise ValueError(f"--skin must be a finite number >= 0, got {args.skin}")
-    limit = dt_limit(args.integrator, params.kappa, params.mobility)
+    limit = dt_limit(integrator, params.kappa, params.mobility)
     if not params.dt < limit:
         raise ValueError(
-            f"--dt {params.dt:g} is beyond the stability limit of the {args.integrator} "
+            f"--dt {params.dt:g} is beyond the stability limit of the {integrator} "
             f"integrator ({limit:.4g} at --kappa {params.kappa:g} and --mobility "
-            f"{params.mobility:g}: dt < {STABILITY_LIMIT[args.integrator]:.4g} / "
+            f"{params.mobility:g}: dt < {STABILITY_LIMIT[integrator]:.4g} / "
             f"({_hexagon_stiffest_rate():.4g} mobility kappa)); the run would diverge")
 
 
@@ -240,13 +252,18 @@ def _draw(args) -> int:
 # Options a manifest leaves out at these values: a run folder whose manifest lacks them
 # ran with these values (every pair could form a labile bond; the model's units), so it
 # resumes with them and refuses any other.
-IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra"}
+IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra", "preset": "default"}
 
 
 def vars_for_manifest(args) -> dict:
     """The options that define a run (for the run folder's manifest and --resume);
     those of :data:`IMPLICIT_OPTIONS` only where they differ from its values."""
-    return {k: v for k, v in vars(args).items()
+    from .presets import PRESETS
+
+    options = dict(vars(args))
+    if "dt" in options and options["dt"] is None:  # the preset's step, as a number
+        options["dt"] = PRESETS.get(options.get("preset", "default"), PRESETS["default"])["dt"]
+    return {k: v for k, v in options.items()
             if k not in ("func", "out", "resume", "command", "progress")
             and not (k in IMPLICIT_OPTIONS and v == IMPLICIT_OPTIONS[k])}
 

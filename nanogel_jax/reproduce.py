@@ -14,12 +14,12 @@ Finally :func:`write_report` collects every ``result.json`` into ``summary.json`
 ``figures/`` (the PNGs), and evaluates the qualitative claims of docs/model.md s.4 that the
 data can check (:func:`claims`).
 
-``--quick`` is the 8x10 variant with fewer realisations (about 14 minutes on a 2-core
-CPU with two host devices: its paired stretch needs 24 seeds for a meaningful 3-sem
-test of the dual-crosslink claim); the full design follows issue 8, reduced where it
-must be (stated in ``docs/reproduction.md``): the rate sweep runs on the 8x10 sample to
-strain 0.3, with fewer realisations at the two slowest speeds, and the slow paired
-stretch (``stretch_slow``, V = 3e-4) on 8x10 too.
+Speeds and stresses are stated in the default units reading (``bond``: d/tau_bond,
+sigma/kappa_bond; docs/model.md, Units). The pulls run with the fast preset (explicit
+Euler, dt = 0.04 tau, prepared with RK4; ``nanogel_jax/presets.py``), the constant-stress
+runs with the default RK4. ``--quick`` is the 8x10 variant with fewer realisations; the
+full design is reduced where it must be (stated in ``docs/reproduction.md``): the rate
+sweep runs on the 8x10 sample, with fewer realisations at the two slowest speeds.
 """
 
 from __future__ import annotations
@@ -61,12 +61,16 @@ def _many(flag: str, values) -> tuple[str, ...]:
 SIGMA_B_P = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 RATES_FAST = (1e-2, 3e-3, 1e-3)
 RATES_SLOW = (3e-4, 1e-4)
-STRETCHES = ("stretch", "stretch_slow")  # the paired stretch experiments
+STRETCHES = ("stretch",)  # the paired stretch experiments
 RATE_SWEEPS = ("rate_sweep", "rate_sweep_slow")
 HOLDS = {True: "yes", False: "no", None: "n/a"}  # a claim's verdict, as reported
 WEIBULLS = ("weibull", "weibull_fine")  # constant-stress parts, pooled in the report
-WEIBULL_FINE_STRESS = (0.085, 0.0875, 0.0925, 0.095, 0.0975)
-QUICK_STRETCH_SEEDS = 24
+# sigma/kappa_bond (0.085 .. 0.0975 kappa)
+WEIBULL_FINE_STRESS = (0.51, 0.525, 0.555, 0.57, 0.585)
+QUICK_STRETCH_SEEDS = 12
+QUICK_STRETCH_SPEED = 2e-3  # d/tau_bond = 3.3e-4 d/tau
+PULL_MAX_STRAIN = "0.45"  # rate sweeps and the quick stretch: past the healed threads
+FAST = ("--preset", "fast")
 
 
 def experiments(quick: bool = False) -> list[Experiment]:
@@ -76,18 +80,21 @@ def experiments(quick: bool = False) -> list[Experiment]:
         return [
             Experiment("preparation", "preparation statistics, 8x10, 8 seeds",
                        ("preparation", *s, "--seeds", "8", "--P", "0.8", "--P", "1.0")),
-            # 24 pairs: the paired spread on 8x10 (0.06 per pair, docs/reproduction.md)
-            # puts the expected difference near 4 standard errors
-            Experiment("stretch", f"stretch 8x10, P = 0.8 and 1.0 paired, "
-                       f"{QUICK_STRETCH_SEEDS} seeds",
+            # 12 pairs: at 3e-4 d/tau on 8x10 the paired difference is 0.17 with a spread
+            # of 0.11 per pair (docs/reproduction.md), about 5 standard errors at 12 pairs
+            Experiment("stretch", f"stretch 8x10 at V = {QUICK_STRETCH_SPEED:g} d/tau_bond, "
+                       f"P = 0.8 and 1.0 paired, {QUICK_STRETCH_SEEDS} seeds, fast preset",
                        ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds",
-                        str(QUICK_STRETCH_SEEDS), "--paired", "--max-strain", "0.4")),
+                        str(QUICK_STRETCH_SEEDS), "--paired", "--speed",
+                        f"{QUICK_STRETCH_SPEED:g}", "--max-strain", PULL_MAX_STRAIN, *FAST)),
             Experiment("weibull", "p_b(sigma) at P = 0.8 and 1.0, 8x10, 4 seeds",
                        ("weibull", *s, "--P", "0.8", "--P", "1.0", "--seeds", "4",
-                        *_many("--stress", (0.06, 0.075, 0.09, 0.105, 0.12)))),
-            Experiment("rate_sweep", "fracture strain at V = 1e-2, 4e-3 d/tau, 8x10, 2 seeds",
+                        *_many("--stress", (0.36, 0.45, 0.54, 0.63, 0.72)))),
+            Experiment("rate_sweep", "fracture strain at V = 1e-2, 4e-3 d/tau_bond, 8x10, "
+                       "2 seeds, fast preset",
                        ("rate-sweep", *s, "--P", "0.8", "--P", "1.0", "--seeds", "2",
-                        *_many("--speed", (1e-2, 4e-3)), "--max-strain", "0.4")),
+                        *_many("--speed", (1e-2, 4e-3)), "--max-strain", PULL_MAX_STRAIN,
+                        *FAST)),
             *_glsm_experiments(),
         ]
     s = _sample(12, 15)
@@ -95,27 +102,26 @@ def experiments(quick: bool = False) -> list[Experiment]:
     return [
         Experiment("preparation", "preparation statistics, 12x15, 8 seeds",
                    ("preparation", *s, "--seeds", "8", "--P", "0.8", "--P", "1.0")),
-        Experiment("stretch", "stretch 12x15, P = 0.8 and 1.0 paired, 8 seeds",
-                   ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds", "8", "--paired")),
-        # docs/model.md: at V = 2e-3 the drag rivals the failure stress; the trial saw the
-        # healing effect at slower pulls, which 12x15 cannot afford here: 8x10 at 3e-4
-        Experiment("stretch_slow", "stretch 8x10 at V = 3e-4 d/tau, P = 0.8 and 1.0 paired, "
-                   "8 seeds, to strain 0.45",
-                   ("stretch", *r, "--P", "0.8", "--P", "1.0", "--seeds", "8", "--paired",
-                    "--speed", "3e-4", "--max-strain", "0.45")),
+        Experiment("stretch", "stretch 12x15 at V = 1e-3 d/tau_bond, P = 0.8 and 1.0 "
+                   "paired, 8 seeds, fast preset",
+                   ("stretch", *s, "--P", "0.8", "--P", "1.0", "--seeds", "8", "--paired",
+                    *FAST)),
         Experiment("weibull", "p_b(sigma) (10 stresses) and sigma_b(P), 12x15, 8 seeds",
                    ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8")),
-        # on 12x15 every P breaks between sigma = 0.09 and 0.10: a finer grid about that
-        # step, with seeds of its own, pooled with `weibull` per P in the report
-        Experiment("weibull_fine", "p_b(sigma) at 5 more stresses, 0.085 .. 0.0975, 12x15, "
-                   "8 seeds", ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8",
+        # on 12x15 every P broke between sigma = 0.54 and 0.60 kappa_bond: a finer grid
+        # about that step, with seeds of its own, pooled with `weibull` per P in the report
+        Experiment("weibull_fine", "p_b(sigma) at 5 more stresses, 0.51 .. 0.585 "
+                   "kappa_bond, 12x15, 8 seeds", ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8",
                                "--seed0", "5000", *_many("--stress", WEIBULL_FINE_STRESS))),
-        Experiment("rate_sweep", "fracture strain, V = 1e-2 .. 1e-3 d/tau, 8x10, 4 seeds",
+        Experiment("rate_sweep", "fracture strain, V = 1e-2 .. 1e-3 d/tau_bond, 8x10, "
+                   "4 seeds, fast preset",
                    ("rate-sweep", *r, "--P", "0.8", "--P", "1.0", "--seeds", "4",
-                    *_many("--speed", RATES_FAST), "--max-strain", "0.3")),
-        Experiment("rate_sweep_slow", "fracture strain, V = 3e-4, 1e-4 d/tau, 8x10, 2 seeds",
+                    *_many("--speed", RATES_FAST), "--max-strain", PULL_MAX_STRAIN, *FAST)),
+        Experiment("rate_sweep_slow", "fracture strain, V = 3e-4, 1e-4 d/tau_bond, 8x10, "
+                   "2 seeds, fast preset",
                    ("rate-sweep", *r, "--P", "0.8", "--P", "1.0", "--seeds", "2",
-                    "--seed0", "1000", *_many("--speed", RATES_SLOW), "--max-strain", "0.3")),
+                    "--seed0", "1000", *_many("--speed", RATES_SLOW), "--max-strain",
+                    PULL_MAX_STRAIN, *FAST)),
         *_glsm_experiments(),
         *_calibration_experiments(),
         *_sensitivity_experiments(),
@@ -148,8 +154,9 @@ SENSITIVITY = {
 def _sensitivity_experiments() -> list[Experiment]:
     """A short paired stretch of the 5x10 sample for each open-point variant."""
     return [Experiment(f"sensitivity_{name}", f"stretch 5x10, {name.replace('_', ' ')}, "
-                       "4 paired seeds", ("stretch", *_sample(5, 10), "--P", "0.8", "--P",
-                                          "1.0", "--seeds", "4", "--paired", *flags))
+                       "4 paired seeds, fast preset",
+                       ("stretch", *_sample(5, 10), "--P", "0.8", "--P", "1.0", "--seeds",
+                        "4", "--paired", *FAST, *flags))
             for name, flags in SENSITIVITY.items()]
 
 
@@ -342,7 +349,8 @@ def claims(results: dict) -> list[dict]:
         if st is None or not st.get("paired"):
             continue
         d = paired_difference(st)
-        at = "" if name == "stretch" else f" at V = {st['speed']:g} d/tau"
+        speed_label = st.get("unit_labels", {}).get("speed", "d/tau")
+        at = "" if name == "stretch" else f" at V = {st['speed']:g} {speed_label}"
         out.append({
             "claim": "the dual-crosslinked sample (P = 0.8) fractures at a larger strain than "
                      f"the all-stable one (P = 1){at}",
@@ -603,6 +611,7 @@ def _tables(results: dict) -> dict:
                        "drag_at_peak": _mean_sem(e["drag_at_peak"])}
                    for P, e in st["per_P"].items()}
         t[f"{name}_info"] = {"speed": st["speed"], "paired": st.get("paired", False),
+                             "speed_label": st.get("unit_labels", {}).get("speed", "d/tau"),
                              "stress_normalisation": st["stress_normalisation"],
                              "end_strain": float(st["per_P"][next(iter(st["per_P"]))]
                                                  ["strain"][-1])}
@@ -619,6 +628,7 @@ def _tables(results: dict) -> dict:
                              "experiments": wb.get("parts", ["weibull"])}
     sweeps = _sweeps(results)
     if sweeps:
+        t["rate_sweep_units"] = sweeps[0].get("unit_labels", {}).get("speed", "d/tau")
         t["rate_sweep"] = {
             P: {f"{V:g}": {**dict(zip(("mean", "sem", "n_fractured"), _mean_sem(e))),
                            "n": len(e), "end_strain": end}
@@ -735,7 +745,7 @@ def _markdown(summary: dict) -> str:
             continue
         i = t[f"{name}_info"]
         lines += _table(
-            f"Constant-velocity stretch ({name}: V = {i['speed']:g} d/tau"
+            f"Constant-velocity stretch ({name}: V = {i['speed']:g} {i['speed_label']}"
             f"{', paired seeds' if i['paired'] else ''}, to strain {i['end_strain']:.3g})",
             ["P", "fracture strain", "fractured", "peak stress", "drag at peak"],
             [[P, _fmt(*e["fracture_strain"][:2]), f"{e['fracture_strain'][2]}/{e['n']}",
@@ -768,8 +778,9 @@ def _markdown(summary: dict) -> str:
                            "fits over the union." if len(parts) > 1 else ""))
     if "rate_sweep" in t:
         speeds = sorted({V for e in t["rate_sweep"].values() for V in e}, key=float)
-        lines += _table("Fracture strain versus pulling speed (mean ± sem over the "
-                        "realisations that fractured, fractured/realisations)",
+        lines += _table(f"Fracture strain versus pulling speed V ({t['rate_sweep_units']}; "
+                        "mean ± sem over the realisations that fractured, "
+                        "fractured/realisations)",
                         ["P", *(f"V = {V}" for V in speeds)],
                         [[P, *(_rate_cell(e[V]) if V in e else "" for V in speeds)]
                          for P, e in t["rate_sweep"].items()])

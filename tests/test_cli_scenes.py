@@ -90,7 +90,8 @@ def test_stretch_in_bond_units_is_the_intra_stretch_at_the_converted_speed(tmp_p
     V = 0.3
     bond, intra = tmp_path / "bond", tmp_path / "intra"
     assert main([*STRETCH, "--units", "bond", "--speed", str(V), "--out", str(bond)]) == 0
-    assert main([*STRETCH, "--speed", repr(V * r), "--out", str(intra)]) == 0
+    assert main([*STRETCH, "--units", "intra", "--speed", repr(V * r), "--out",
+                 str(intra)]) == 0
     b, i = (json.loads((f / io.RESULT).read_text()) for f in (bond, intra))
     assert b["units"] == "bond" and i["units"] == "intra"
     assert b["unit_labels"]["stress"] == "kappa_bond" and "kappa_bond" in b["stress_normalisation"]
@@ -111,11 +112,40 @@ def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, 
     from nanogel_jax.cli_core import IMPLICIT_OPTIONS, vars_for_manifest
 
     parse = build_parser().parse_args
-    older = vars_for_manifest(parse(["stretch", *TINY, "--chemistry", "any"]))
+    older = vars_for_manifest(parse(["stretch", *TINY, "--chemistry", "any", "--units",
+                                     "intra"]))
     assert not set(IMPLICIT_OPTIONS) & set(older)
-    new = vars_for_manifest(parse(["stretch", *TINY, "--units", "bond"]))
+    new = vars_for_manifest(parse(["stretch", *TINY]))
     assert new["units"] == "bond" and new["chemistry"] == "pair"
     out = tmp_path / "run"
     io.open_run_folder(out, "stretch", older)
     assert main(["stretch", *TINY, "--out", str(out), "--resume"]) == 2
-    _one_error_line(capsys, "different options (chemistry)")
+    _one_error_line(capsys, "different options (chemistry, units)")
+
+
+def test_fast_preset_pulls_with_euler_from_the_default_preparation(tmp_path):
+    """--preset fast: the pull runs explicit Euler at dt = 0.04, the preparation RK4 at
+    dt = 0.01, so the pull starts from the very network a default pull of the seed starts
+    from (identical record strains and P) and result.json names the preset and its validation."""
+    import numpy as np
+
+    argv = ["stretch", *TINY, "--P", "0.8", "--seeds", "2", "--record-strain", "0.01",
+            "--max-strain", "0.05"]
+    fast, ref, euler = tmp_path / "fast", tmp_path / "ref", tmp_path / "euler"
+    assert main([*argv, "--preset", "fast", "--out", str(fast)]) == 0
+    assert main([*argv, "--out", str(ref)]) == 0
+    assert main([*argv, "--integrator", "euler", "--dt", "0.04", "--out", str(euler)]) == 0
+    f, r, e = (json.loads((x / io.RESULT).read_text()) for x in (fast, ref, euler))
+    assert f["params"]["dt"] == e["params"]["dt"] == 0.04 and r["params"]["dt"] == 0.01
+    assert f["preset"]["name"] == "fast" and "validation" in f["preset"]
+    assert "preset" not in r and "preset" not in e
+    with np.load(fast / "result.npz") as a, np.load(ref / "result.npz") as b, \
+            np.load(euler / "result.npz") as c:
+        # the record strains depend on the prepared positions of the clamped edges: equal
+        # in the two pulls from one preparation; preparing with Euler at dt = 0.04 (4x the
+        # equilibration time) gives another sample
+        np.testing.assert_array_equal(a["P0.8_strain"], b["P0.8_strain"])
+        np.testing.assert_array_equal(a["P0.8_P_of_strain"], b["P0.8_P_of_strain"])
+        assert not np.allclose(c["P0.8_strain"], b["P0.8_strain"])
+        # and the pull itself differs from the default's
+        assert not np.array_equal(a["P0.8_stress_mean"], b["P0.8_stress_mean"])

@@ -23,12 +23,16 @@ import numpy as np
 from .. import io, units
 from ..cli_core import add_model_options, model_and_params, vars_for_manifest
 
-# Defaults are stated in the reading of --units (d/tau and kappa for the default "intra").
-# Pulling speed V (d/tau) of `nanogel stretch`, chosen from the measured cost (docs/scenes.md).
-DEFAULT_SPEED = 2e-3
-# Applied stresses (sigma/kappa) of `nanogel creep` / `weibull`: a probe of the 8x10 sample
-# (P = 0.8, horizon 1e4 steps) broke none of 2 at 0.07 and both at 0.10 (docs/scenes.md).
-DEFAULT_STRESSES = (0.05, 0.06, 0.07, 0.08, 0.09, 0.10, 0.11, 0.12, 0.13, 0.14)
+# Defaults are stated in the reading of --units, by default "bond" (docs/model.md, Units:
+# V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond = kappa/6).
+DEFAULT_UNITS = "bond"
+# Pulling speed of `nanogel stretch`: the publication's, 1e-3 d/tau_bond (1.67e-4 d/tau).
+DEFAULT_SPEED = 1e-3
+# Applied stresses (sigma/kappa_bond) of `nanogel creep` / `weibull`: 0.05 .. 0.14 kappa; a
+# probe of the 8x10 sample (P = 0.8, horizon 1e4 steps) broke none of 2 at 0.07 kappa and
+# both at 0.10 kappa (docs/scenes.md).
+DEFAULT_STRESSES = (0.30, 0.36, 0.42, 0.48, 0.54, 0.60, 0.66, 0.72, 0.78, 0.84)
+# Speeds of `nanogel rate-sweep`: the publication's range, 1e-4 .. 1e-2 d/tau_bond.
 DEFAULT_RATES = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
 
 
@@ -61,9 +65,15 @@ def _check_params(params, **sweeps):
 
 
 def _units_record(args, params) -> dict:
-    """The reading of ``--units`` for ``result.json``: name, labels, factors to the model."""
-    return {"units": args.units, "unit_labels": units.labels(args.units),
-            "unit_factors_to_model": units.factors(args.units, params)}
+    """The reading of ``--units`` for ``result.json``: name, labels, factors to the model;
+    and the integrator preset of a pull where it is not the default."""
+    from ..presets import FAST_VALIDATION
+
+    record = {"units": args.units, "unit_labels": units.labels(args.units),
+              "unit_factors_to_model": units.factors(args.units, params)}
+    if getattr(args, "preset", "default") == "fast":
+        record["preset"] = {"name": "fast", "validation": FAST_VALIDATION}
+    return record
 
 
 def _notch(args):
@@ -73,9 +83,14 @@ def _notch(args):
 def _prepared_batch(model, params, seeds, args):
     """Independent realisations ``seeds`` prepared with ``params`` (P may be per member)."""
     from ..model import init_state, stack_states
+    from ..presets import PRESETS, preparation_model
     from ..scenes.prepare import prepare
 
     state = stack_states([init_state(model, s) for s in seeds])
+    if getattr(args, "preset", "default") != "default":
+        # every preset prepares with the default integrator (nanogel_jax/presets.py)
+        model = preparation_model(model)
+        params = params.replace(dt=PRESETS["default"]["dt"])
     # prepare() equilibrates on the model's own cached unloaded twin: one compile for
     # every point of a sweep
     return prepare(model, state, params, n_equilibrate=args.n_equilibrate,
@@ -396,13 +411,14 @@ def _rate_sweep(args) -> int:
 
 def _units_option(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("units")
-    g.add_argument("--units", choices=units.UNITS, default="intra",
+    g.add_argument("--units", choices=units.UNITS, default=DEFAULT_UNITS,
                    help="reading of the stated and reported speeds, stresses and times "
-                   "(--speed, --stress, results): intra = kappa is the intra-unit stiffness "
-                   "(tau = 1/(mu kappa), sigma/kappa, V in d/tau); bond = kappa is the "
+                   "(--speed, --stress, results): bond = the publication's kappa is the "
                    "inter-unit bond stiffness kappa_inter (tau_bond = (kappa/kappa_inter) "
-                   "tau, sigma/kappa_bond, V in d/tau_bond); the model parameters (--dt, "
-                   "--kappa, --kT, ...) stay in the model's units")
+                   "tau, sigma/kappa_bond, V in d/tau_bond); intra = kappa is the "
+                   "intra-unit stiffness (tau = 1/(mu kappa), sigma/kappa, V in d/tau); "
+                   "the model parameters (--dt, --kappa, --kT, ...) stay in the model's "
+                   "units (docs/model.md, Units)")
 
 
 def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int) -> None:
@@ -423,6 +439,7 @@ def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int) -> N
 
 
 def _stretch_options(p: argparse.ArgumentParser) -> None:
+    from ..presets import FAST_VALIDATION, PRESETS
     from .stretch import Stretch
 
     d = Stretch()
@@ -434,6 +451,11 @@ def _stretch_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--confirm-strain", type=float, default=d.confirm_strain,
                    help="strain over which a sample must stay disconnected for its fracture "
                    "to count")
+    g.add_argument("--preset", choices=sorted(PRESETS), default="default",
+                   help="integrator of the pull: default = RK4, dt = 0.01 tau; fast = "
+                   "explicit Euler, dt = 0.04 tau (about 16x fewer force evaluations); "
+                   "both prepare the sample with the default. Validation: "
+                   + FAST_VALIDATION)
 
 
 def register(sub) -> None:
@@ -464,8 +486,8 @@ def register(sub) -> None:
                        help="steps between fracture checks")
         p.set_defaults(func=func)
         p.description = (f"stress values default to {list(DEFAULT_STRESSES)} (sigma = "
-                         "applied edge force / H0, units kappa, or kappa_bond with --units "
-                         "bond)")
+                         "applied edge force / H0, units kappa_bond, or kappa with --units "
+                         "intra)")
 
     p = sub.add_parser("rate-sweep", formatter_class=Formatter,
                        help="fracture strain versus pulling speed for several P")
@@ -473,5 +495,5 @@ def register(sub) -> None:
     _units_option(p)
     _stretch_options(p)
     p.set_defaults(func=_rate_sweep)
-    p.description = (f"speeds default to {list(DEFAULT_RATES)} d/tau (d/tau_bond with --units "
-                     "bond), P to [0.8, 1.0]; one batch (one horizon) per speed")
+    p.description = (f"speeds default to {list(DEFAULT_RATES)} d/tau_bond (d/tau with --units "
+                     "intra), P to [0.8, 1.0]; one batch (one horizon) per speed")

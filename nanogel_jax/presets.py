@@ -1,0 +1,45 @@
+r"""Integrator presets of a pull's loading phase.
+
+``default``: classical RK4 at :math:`\Delta t = 0.01\tau` (docs/model.md, section 1).
+``fast``: explicit Euler at :math:`\Delta t = 0.04\tau`, float32, about 16 times fewer
+force evaluations per unit time. Under either preset the sample is prepared (equilibrated,
+typed, notched) with the default, so a fast pull starts from the network a default pull
+of the same seed starts from and the two compare seed by seed.
+
+Where the fast preset is validated, against the default on paired seeds (fracture strain
+within 5% at a 95% interval, stress below yield within 2% of the peak;
+``nanogel readings run validation``, docs/reproduction.md, "Validation of the fast
+setting"): :data:`FAST_VALIDATION`. Every result that used it records the preset.
+"""
+
+from __future__ import annotations
+
+PRESETS = {"default": {"integrator": "rk4", "dt": 0.01},
+           "fast": {"integrator": "euler", "dt": 0.04}}
+
+FAST_VALIDATION = (
+    "fast preset (Euler dt = 0.04, float32; preparation with RK4 dt = 0.01): within 1% of "
+    "RK4 on 5x10 at 2e-3 d/tau; on 8x10 at 3e-4 and 1.67e-4 d/tau the all-stable fracture "
+    "strains and the stress below yield agree, the healing (P < 1) fracture strains are "
+    "compared statistically (docs/reproduction.md, 'Validation of the fast setting')")
+
+
+def check_preset(name: str, integrator: str, dt) -> dict:
+    """The preset's ``{"integrator", "dt"}``; ``ValueError`` for an unknown name or for
+    ``--preset fast`` together with an explicit ``--integrator``/``--dt``."""
+    if name not in PRESETS:
+        raise ValueError(f"--preset must be one of {sorted(PRESETS)}, got {name!r}")
+    if name != "default" and (integrator != PRESETS["default"]["integrator"] or
+                              dt is not None):
+        raise ValueError(f"--preset {name} sets --integrator {PRESETS[name]['integrator']} "
+                         f"and --dt {PRESETS[name]['dt']:g}; leave those two options out")
+    return PRESETS[name]
+
+
+def preparation_model(model):
+    """``model`` with the default integrator (the preparation of every preset), made once
+    per model and cached, so a sweep compiles its preparation once."""
+    rk4 = PRESETS["default"]["integrator"]
+    if model.integrator == rk4:
+        return model
+    return model.__dict__.setdefault("_preparation_twin", model.replace(integrator=rk4))

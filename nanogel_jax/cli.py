@@ -8,8 +8,11 @@ assembles the parser and turns expected errors into one clear line and exit code
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
+import datetime
 import importlib
+import io as io_text
 import os
 import signal
 import sys
@@ -68,27 +71,58 @@ def _on_sigterm(signum, frame):
     raise Terminated
 
 
+class _Tee(io_text.TextIOBase):
+    """Writes to the stream it wraps and keeps a copy (the run log)."""
+
+    def __init__(self, stream):
+        self.stream, self.copy = stream, io_text.StringIO()
+
+    def write(self, text):
+        self.copy.write(text)
+        return self.stream.write(text)
+
+    def flush(self):
+        self.stream.flush()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one ``nanogel`` command; expected errors give one line and exit status 2, an
     interrupt (Ctrl-C, or SIGTERM under :func:`entry`) at any point one line and 130
-    (143): every finished part of a sweep is already on disk for ``--resume``."""
+    (143): every finished part of a sweep is already on disk for ``--resume``.
+
+    Every run folder the command opened gets an entry in its ``log.txt``: the date, the
+    command line, what it printed, its exit status and wall time."""
+    from . import io
+
     t0 = time.perf_counter()
+    started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
     command = "nanogel"
+    first = len(io.OPENED)
+    tee, returned = _Tee(sys.stdout), False
     try:
-        args = build_parser().parse_args(argv)
-        command = f"nanogel {args.command}"
-        code = args.func(args)
+        with contextlib.redirect_stdout(tee):
+            args = build_parser().parse_args(argv)
+            command = f"nanogel {args.command}"
+            code = int(args.func(args) or 0)
+        returned, status = True, f"exit {code}"
     except (ValueError, TypeError, FileExistsError, FloatingPointError) as exc:
         print(f"{command}: error: {exc}", file=sys.stderr)
-        return 2
+        code, status = 2, f"exit 2 ({exc})"
     except KeyboardInterrupt as exc:
         what = "terminated" if isinstance(exc, Terminated) else "interrupted"
         print(f"{command}: {what}; finished parts are kept: rerun with --resume to continue",
               file=sys.stderr)
-        return 143 if isinstance(exc, Terminated) else 130
-    if getattr(args, "verbose_time", True):
-        print(f"[{args.command}] wall time {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    return int(code or 0)
+        code = 143 if isinstance(exc, Terminated) else 130
+        status = f"exit {code} ({what})"
+    wall = time.perf_counter() - t0
+    line = " ".join(sys.argv[1:] if argv is None else argv)
+    for folder in dict.fromkeys(io.OPENED[first:]):
+        io.append_log(folder, f"## {started} nanogel {line}\n{tee.copy.getvalue()}"
+                              f"{status}, wall time {wall:.1f} s\n\n")
+    del io.OPENED[first:]
+    if returned and getattr(args, "verbose_time", True):
+        print(f"[{args.command}] wall time {wall:.1f} s", file=sys.stderr)
+    return code
 
 
 def entry() -> None:

@@ -23,6 +23,10 @@ import numpy as np
 
 MANIFEST = "run.json"
 RESULT = "result.json"
+LOG = "log.txt"  # every command run in the folder: its line, output, status, wall time
+
+# run folders opened by the command lines now running (nanogel_jax.cli logs into them)
+OPENED: list[Path] = []
 
 
 class RunFolderError(ValueError):
@@ -159,6 +163,7 @@ def open_run_folder(
             )
         if not os.access(path, os.W_OK | os.X_OK):
             raise RunFolderError(f"run folder {path} is not writable; cannot continue it")
+        OPENED.append(path)
         return path
     try:
         non_empty = path.exists() and any(path.iterdir())
@@ -178,7 +183,20 @@ def open_run_folder(
         raise RunFolderError(
             f"cannot create run folder {path}: {exc.strerror or exc}; choose another --out"
         ) from None
+    OPENED.append(path)
     return path
+
+
+def append_log(folder: str | Path, text: str) -> None:
+    """Append ``text`` to the run folder's :data:`LOG` (never fails a finished command:
+    an unwritable log is reported on stderr)."""
+    try:
+        with open(Path(folder) / LOG, "a", encoding="utf-8") as f:
+            f.write(text)
+    except OSError as exc:
+        import sys
+
+        print(f"cannot write {Path(folder) / LOG}: {exc.strerror or exc}", file=sys.stderr)
 
 
 def read_manifest(folder: str | Path) -> dict[str, Any]:

@@ -149,3 +149,19 @@ def test_fast_preset_pulls_with_euler_from_the_default_preparation(tmp_path):
         assert not np.allclose(c["P0.8_strain"], b["P0.8_strain"])
         # and the pull itself differs from the default's
         assert not np.array_equal(a["P0.8_stress_mean"], b["P0.8_stress_mean"])
+
+
+def test_every_command_logs_into_its_run_folder(tmp_path, capsys):
+    """log.txt: one entry per command run in the folder, with the command line, what it
+    printed, the exit status and the wall time; a resumed run appends."""
+    out = tmp_path / "run"
+    argv = ["draw", "--rows", "2", "--cols", "3", "--unprepared", "--out", str(out)]
+    assert main(argv) == 0
+    assert main(argv) == 0  # draw reopens its folder (same options)
+    log = (out / io.LOG).read_text()
+    entries = [e for e in log.split("## ") if e.strip()]
+    assert len(entries) == 2, log
+    assert f"nanogel {' '.join(argv)}" in entries[0]
+    assert "wrote" in entries[0] and "sample_seed0.png" in entries[0]
+    assert all("exit 0, wall time" in e for e in entries)
+    assert not io.OPENED  # nothing left for the next command

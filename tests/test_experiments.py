@@ -59,6 +59,7 @@ def test_interrupted_pull_resumes_bit_identical(tmp_path, monkeypatch):
     assert not (tmp_path / "resumed" / io.RESULT).exists()
     monkeypatch.setattr(pull, "run_stretch", stretch)
     resumed = run_pull(TINY, tmp_path / "resumed")
+    assert not (tmp_path / "resumed" / pull.CHECKPOINT).exists()  # finished: records only
     with np.load(tmp_path / "whole" / "records.npz") as a, \
             np.load(tmp_path / "resumed" / "records.npz") as b:
         for k in a.files:

@@ -8,6 +8,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -135,7 +136,12 @@ def _reproduce_quick(out, *only):
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
-    """`nanogel reproduce --quick` once for the slow tests below (8x10, 24 paired seeds)."""
+    """`nanogel reproduce --quick` once for the slow tests below (8x10); with
+    ``NANOGEL_QUICK_RUN=<folder>`` the tests read that finished quick run of the same
+    source instead (its results record the commit) and rerun only its preparation."""
+    given = os.environ.get("NANOGEL_QUICK_RUN")
+    if given:
+        return Path(given)
     out = tmp_path_factory.mktemp("reproduce_quick")
     _reproduce_quick(out)
     return out
@@ -164,25 +170,26 @@ def test_quick_curves_coincide_below_yield(quick_run):
     assert c["holds"], (c["claim"], c["measured"])
 
 
-# Under the per-pair chemistry the quick design (8x10, V = 2e-3 d/tau, 24 pairs) measures
-# a P(eps) drop of 0.0013 +- 0.0017 and a paired gain of +0.034 +- 0.014 (z = 2.5;
-# docs/reports/quick): the design is to be chosen again with the defaults
-# (docs/reproduction.md). strict: a pass means the committed report is out of date.
-QUICK_DESIGN_PENDING = pytest.mark.xfail(
-    strict=True, reason="quick design not yet re-chosen for the per-pair chemistry")
+# Under the default chemistry P(eps) of the dual-crosslinked sample hardly moves during
+# the pull (0.800 -> 0.789 on 12x15, docs/reproduction.md): the model does not reproduce
+# this claim. strict: a pass means the committed report is out of date.
+CLAIM_5_NOT_REPRODUCED = pytest.mark.xfail(
+    strict=True, reason="P(eps) stays near P under the per-pair chemistry")
 
 
 @pytest.mark.slow
-@QUICK_DESIGN_PENDING
+@CLAIM_5_NOT_REPRODUCED
 def test_quick_stable_fraction_falls(quick_run):
     c = _claim(quick_run, "P(eps) falls")
     assert c["holds"], (c["claim"], c["measured"])
 
 
 @pytest.mark.slow
-@QUICK_DESIGN_PENDING
 def test_quick_dual_crosslinked_sample_fractures_later(quick_run):
+    """The quick design's paired stretch (8x10 at 2e-3 d/tau_bond, fast preset): P = 0.8
+    fractures later than P = 1 by more than 3 standard errors of the paired difference."""
     st = io.read_json(quick_run / "stretch" / io.RESULT)
+    assert st["units"] == "bond" and st["preset"]["name"] == "fast"
     d = reproduce.paired_difference(st)
     assert d["n_pairs"] >= reproduce.QUICK_STRETCH_SEEDS - 2, d
     assert d["mean"] > 3 * d["sem"], d

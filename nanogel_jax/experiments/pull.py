@@ -151,6 +151,7 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
     result = summarise_pull(exp, records, wall)
     io.write_npz(folder / "records.npz", **records)
     io.write_json(folder / io.RESULT, result)
+    (folder / CHECKPOINT).unlink(missing_ok=True)  # the records hold everything it held
     return result
 
 

@@ -455,7 +455,7 @@ def _stretch_options(p: argparse.ArgumentParser) -> None:
                    help="integrator of the pull: default = RK4, dt = 0.01 tau; fast = "
                    "explicit Euler, dt = 0.04 tau (about 16x fewer force evaluations); "
                    "both prepare the sample with the default. Validation: "
-                   + FAST_VALIDATION)
+                   + FAST_VALIDATION.replace("%", "%%"))
 
 
 def register(sub) -> None:

@@ -244,7 +244,35 @@ def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
 
 
 def stack_states(states: list[NetworkState]) -> NetworkState:
-    """Stack realisations along a new leading (batch) axis."""
+    """Stack realisations along a new leading (batch) axis.
+
+    ``ValueError`` before anything is traced for an empty list, or when a state differs
+    from the first in a field's shape or dtype (another sample or capacity, another
+    precision, or an already batched state), naming the field and the realisation.
+    """
+    states = list(states)
+    if not states:
+        raise ValueError("stack_states needs at least one state, got an empty list")
+    def fields(state):
+        return {jax.tree_util.keystr(path): x
+                for path, x in jax.tree_util.tree_flatten_with_path(state)[0]}
+
+    first = fields(states[0])
+    for k, state in enumerate(states[1:], start=1):
+        if type(state) is not type(states[0]):
+            raise ValueError(f"stack_states: state {k} is not a {type(states[0]).__name__} "
+                             f"like state 0 (got {type(state).__name__})")
+        leaves = fields(state)
+        for name in [*first, *(n for n in leaves if n not in first)]:
+            a, b = first.get(name), leaves.get(name)
+            sa, sb = (None if x is None else tuple(jnp.shape(x)) for x in (a, b))
+            da, db = (None if x is None else jnp.result_type(x) for x in (a, b))
+            if sa != sb or da != db:
+                raise ValueError(
+                    f"stack_states: field {name} of state {k} is {db}{list(sb or ())}, of "
+                    f"state 0 {da}{list(sa or ())}: the realisations of one batch need one "
+                    "model (sample, capacities) and one precision, each state unbatched "
+                    "(init_state of the same model)")
     return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
 
 

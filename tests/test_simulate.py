@@ -124,6 +124,26 @@ def test_bad_shapes_and_arguments(small):
         ng.validate(params.replace(P=np.ones((2, 2))))
 
 
+def test_stack_states_refuses_what_cannot_be_one_batch(x64):
+    """Different samples, precisions or an already batched state: one ValueError naming
+    the field and the realisation, before anything is traced."""
+    before = simulate.trace_count()
+    a, b = ng.make_model(2, 3), ng.make_model(2, 4)
+    s0 = ng.init_state(a, 0, jnp.float32)
+    with pytest.raises(ValueError, match=r"field .positions of state 1 is float32\[8, 7, 2\], of state 0 float32\[6"):
+        ng.stack_states([s0, ng.init_state(b, 1, jnp.float32)])
+    with pytest.raises(ValueError, match="of state 1 is float64.*one precision"):
+        ng.stack_states([s0, ng.init_state(a, 1, jnp.float64)])
+    with pytest.raises(ValueError, match="state 2 .* each state unbatched"):
+        ng.stack_states([s0, s0, ng.stack_states([s0, s0])])
+    with pytest.raises(ValueError, match="empty list"):
+        ng.stack_states([])
+    with pytest.raises(ValueError, match="not a NetworkState"):
+        ng.stack_states([s0, {"positions": s0.positions}])
+    assert simulate.trace_count() == before
+    assert ng.stack_states([s0, ng.init_state(a, 1, jnp.float32)]).positions.shape[0] == 2
+
+
 def test_nonfinite_run_stops_and_reports_step():
     model = ng.make_model(2, 3, kinetics=False)
     state = ng.init_state(model, 0)

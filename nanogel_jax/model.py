@@ -103,6 +103,7 @@ class Model:
         chemistry_lib.validate_chemistry(self.chemistry)
         if self.loading not in LOADINGS:
             raise ValueError(f"loading must be one of {LOADINGS}, got {self.loading!r}")
+        _check_loaded_width(self.topology.cols, self.loading)
         if not (isinstance(self.refresh_every, int) and self.refresh_every >= 1):
             raise ValueError(f"refresh_every must be an integer >= 1, got {self.refresh_every!r}")
         if not self.skin >= 0:
@@ -201,12 +202,21 @@ class Model:
         return e
 
 
+def _check_loaded_width(cols, loading) -> None:
+    if loading != "free" and isinstance(cols, int) and cols < 2:
+        raise ValueError(
+            f"cols must be >= 2 for loading {loading!r}, got {cols}: in a sample one unit "
+            "wide the left and right edges are the same units, so no inter-unit bond "
+            "carries the load and the sample cannot fracture")
+
+
 def make_model(rows: int, cols: int, **options) -> Model:
     """Build a :class:`Model` for a ``rows x cols`` sample.
 
     ``options`` are split between :func:`~nanogel_jax.lattice.build_topology` (``row_gap``,
     ``valence``, ``intra_counts``, ``pick_order``, ``r_cut``) and :class:`Model`.
     """
+    _check_loaded_width(cols, options.get("loading", "free"))  # before building anything
     topo_keys = {"row_gap", "valence", "intra_counts", "pick_order", "r_cut"}
     topo = build_topology(rows, cols, **{k: v for k, v in options.items() if k in topo_keys})
     return Model(topo, **{k: v for k, v in options.items() if k not in topo_keys})

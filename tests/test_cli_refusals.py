@@ -30,6 +30,10 @@ def no_compile():
     """Fail a test of this file at once if anything is traced or compiled (a refusal
     comes before; raising stops a run that should have been refused)."""
 
+    # jax-md evaluates a few jnp constants when imported: import it first, so what is
+    # watched is the command itself
+    import jax_md  # noqa: F401
+
     def listener(event, duration, **kwargs):
         if event.startswith("/jax/core/compile"):
             raise Compiled(event)
@@ -93,6 +97,7 @@ def test_damaged_part_names_the_file_and_says_to_delete_it(tmp_path, capsys, dam
 
 BAD = [
     (["--n-equilibrate=-5"], ["--n-equilibrate", ">= 0"]),
+    (["--cols", "1"], ["cols must be >= 2", "cannot fracture"]),
     (["--skin", "inf"], ["--skin", "finite"]),
     (["--skin", "-0.1"], ["--skin", ">= 0"]),
     (["--row-gap", "inf"], ["--row-gap", "finite"]),

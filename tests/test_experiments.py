@@ -10,7 +10,7 @@ from nanogel_jax import io
 from nanogel_jax.experiments import pull
 from nanogel_jax.experiments.pull import PairedPull, run_pull
 from nanogel_jax.experiments.readings import (_relative_difference, fracture_verdict, plans,
-                                             stretch_claims)
+                                             stress_verdict, stretch_claims)
 
 TINY = PairedPull(3, 4, 5e-3, seeds=(0, 1), max_strain=0.1, integrator="euler", dt=0.04)
 
@@ -107,3 +107,18 @@ def test_relative_difference_interval_is_the_paired_t_interval():
     # a non-finite member drops out of both arms
     rel2, _, n2 = _relative_difference(np.append(fast, np.nan), np.append(ref, 0.2))
     assert n2 == 6 and rel2 == pytest.approx(rel)
+
+
+def test_stress_verdict_separates_integration_error_from_sampling_noise():
+    """Within 2% of the peak: passes; a difference beyond 2% by more than 3 standard
+    errors at some record: fails; beyond 2% but within the noise: unresolved."""
+    rng = np.random.default_rng(0)
+    curve = np.linspace(0.0, 1.0, 20)  # peak 1
+    ref = np.tile(curve, (8, 1)) + rng.normal(0, 0.001, (8, 20))
+    below = curve < 0.9
+    assert stress_verdict(ref + 0.01, ref, below)[0] == "passes"
+    verdict, err, z = stress_verdict(ref + 0.05, ref, below)
+    assert verdict == "fails" and err == pytest.approx(0.05, rel=2e-3) and z > 10
+    noisy = ref + 0.03 + rng.normal(0, 0.1, (8, 20))  # 3% off, but 0.035 standard error
+    assert stress_verdict(noisy, ref, below)[0] == "unresolved"
+    assert stress_verdict(ref, ref, np.zeros(20, bool))[0] == "unresolved"  # no record

@@ -104,14 +104,42 @@ def fracture_verdict(ci) -> str:
     return "unresolved"
 
 
+def stress_verdict(fast, ref, below) -> tuple[str, float, float]:
+    """The mean stress below yield, fast against default, per member ``(n, records)``.
+
+    ``passes`` when the largest difference of the mean curves is within
+    :data:`STRESS_TOLERANCE` of the default's peak; ``fails`` when at some record the
+    difference exceeds it by more than 3 standard errors of the paired difference (the
+    kinetic draws differ, so part of a difference is sampling noise; 3, not 2, as the
+    largest of many records is tested); else ``unresolved``. Returns the verdict, the largest difference over the peak, and that
+    difference in standard errors.
+    """
+    peak = float(np.max(np.asarray(ref, float).mean(axis=0)))  # of the whole mean curve
+    fast, ref = np.asarray(fast, float)[:, below], np.asarray(ref, float)[:, below]
+    if fast.size == 0:
+        return "unresolved", float("nan"), float("nan")
+    d = fast - ref
+    dm = np.abs(d.mean(axis=0))
+    se = d.std(axis=0, ddof=1) / math.sqrt(d.shape[0])
+    i = int(np.argmax(dm))
+    err, z = float(dm[i] / peak), float(dm[i] / se[i]) if se[i] > 0 else float("inf")
+    if err <= STRESS_TOLERANCE:
+        return "passes", err, z
+    if np.any(dm - 3 * se > STRESS_TOLERANCE * peak):
+        return "fails", err, z
+    return "unresolved", err, z
+
+
 def validation_table(folder: Path) -> list[dict]:
     """One row per speed and P: the fast setting against the default.
 
     Fracture strains are compared at the common end strain of the two pulls (a member
     unfractured by then counts at it), so a default pull stopped early (cost) still
     checks the fast one up to its end. Kinetic draws differ between integrators (they
-    are keyed by step), so where realisations heal the comparison is statistical: the
-    verdict says ``unresolved`` when the interval is wider than the tolerance.
+    are keyed by step), so where bonds break before yield or realisations heal the
+    comparison is statistical: each verdict says ``unresolved`` when the seeds cannot
+    decide it (:func:`fracture_verdict`, :func:`stress_verdict`). Each row also gives
+    the claim-3 statistic (paired difference P = 0.8 minus P = 1) under both settings.
     """
     rows = []
     for v in VALIDATION_SPEEDS:
@@ -132,19 +160,37 @@ def validation_table(folder: Path) -> list[dict]:
             y = float(np.nanmin(rr["per_P"][f"{P:g}"]["yield_strain"]))
             m = min(sa.shape[1], sb.shape[1])
             below = np.asarray(ea)[sl, :m].mean(axis=0) < y
-            mean_a, mean_b = sa[sl, :m].mean(axis=0), sb[sl, :m].mean(axis=0)
-            peak = float(np.max(mean_b))
-            stress_err = float(np.max(np.abs(mean_a - mean_b)[below]) / peak) if below.any() \
-                else float("nan")
-            verdict = fracture_verdict(ci)
+            s_verdict, stress_err, stress_z = stress_verdict(sa[sl, :m], sb[sl, :m], below)
+            f_verdict = fracture_verdict(ci)
             rows.append({"V": v, "P": P, "n_paired": n, "compared_to_strain": end,
                          "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
-                         "relative_difference": rel, "ci95": ci, "fracture_strain": verdict,
-                         "stress_error_below_yield": stress_err,
-                         "stress_passes": bool(stress_err <= STRESS_TOLERANCE),
-                         "passes": bool(verdict == "passes" and stress_err <= STRESS_TOLERANCE),
+                         "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
+                         "stress_error_below_yield": stress_err, "stress_error_z": stress_z,
+                         "stress_below_yield": s_verdict,
+                         "passes": bool(f_verdict == s_verdict == "passes"),
+                         "claim_3_fast": [rf["paired"]["mean"], rf["paired"]["sem"]],
+                         "claim_3_default": [rr["paired"]["mean"], rr["paired"]["sem"]],
                          "wall_s": [rf["wall_s"], rr["wall_s"]]})
     return rows
+
+
+def validation_markdown(folder: Path) -> str:
+    """Markdown of :func:`validation_table`."""
+    rows = ["| V (d/tau) | P | eps_b fast / default (to strain) | relative difference, 95% "
+            "interval | fracture strain | stress below yield: largest difference / peak "
+            "(standard errors) | stress | claim 3, fast / default | wall fast / default |",
+            "|---" * 9 + "|"]
+    for r in validation_table(folder):
+        rows.append(
+            f"| {r['V']:g} | {r['P']:g} | {r['eps_b_fast']:.3f} / {r['eps_b_default']:.3f} "
+            f"({r['compared_to_strain']:.2f}) | {100 * r['relative_difference']:+.1f}% "
+            f"[{100 * r['ci95'][0]:+.1f}%, {100 * r['ci95'][1]:+.1f}%] | "
+            f"{r['fracture_strain']} | {100 * r['stress_error_below_yield']:.1f}% "
+            f"({r['stress_error_z']:.1f}) | {r['stress_below_yield']} | "
+            f"{r['claim_3_fast'][0]:+.3f} +- {r['claim_3_fast'][1]:.3f} / "
+            f"{r['claim_3_default'][0]:+.3f} +- {r['claim_3_default'][1]:.3f} | "
+            f"{r['wall_s'][0] / 60:.0f} / {r['wall_s'][1] / 60:.0f} min |")
+    return "\n".join(rows)
 
 
 def _mean(x):
@@ -303,8 +349,7 @@ def _run(args) -> int:
         print(f"{name} [{res['integrator']}, {res['wall_s']:.0f} s]: {cells}; paired "
               f"{pd['mean']:+.4f} +- {pd['sem']:.4f} (z {pd['z']:.1f}, {pd['positive']}/"
               f"{pd['n']} positive)")
-    for row in validation_table(out):
-        print(row)
+    print(validation_markdown(out))
     print(decision_table(out))
     return 0
 

@@ -95,8 +95,9 @@ class Params:
         return jnp.sqrt(self.kappa_inter / self.mass)
 
 
-# (lower, upper, lower_inclusive, upper_inclusive) for every field.
-_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+# The allowed range of every field: (lower, upper, lower_inclusive, upper_inclusive)
+# (docs/inputs.md; validate() checks it, describe_range() words it).
+RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "kappa": (0.0, math.inf, False, False),
     "kappa_inter": (0.0, math.inf, False, False),
     "r_cut": (1.0, math.inf, False, False),
@@ -115,7 +116,7 @@ _RANGES: dict[str, tuple[float, float, bool, bool]] = {
 }
 
 
-def _describe(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
+def describe_range(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
     left = "[" if lo_in else "("
     right = "]" if hi_in else ")"
     return f"{left}{lo:g}, {hi:g}{right}"
@@ -130,11 +131,13 @@ def validate(params: Params) -> Params:
     """
     if not isinstance(params, Params):
         raise TypeError(f"params must be a nanogel_jax.Params, got {type(params).__name__}")
-    for name, (lo, hi, lo_in, hi_in) in _RANGES.items():
+    for name, (lo, hi, lo_in, hi_in) in RANGES.items():
         value = getattr(params, name)
         if isinstance(value, jax.core.Tracer):
             continue
         try:
+            if value is None or isinstance(value, (str, bytes)):  # float("0.5") would pass
+                raise TypeError
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
             raise TypeError(f"parameter {name} must be a real number, got {value!r}") from None
@@ -146,6 +149,6 @@ def validate(params: Params) -> Params:
         if not ok:
             raise ValueError(
                 f"parameter {name} = {x!r} is outside its allowed range "
-                f"{_describe(lo, hi, lo_in, hi_in)}"
+                f"{describe_range(lo, hi, lo_in, hi_in)}"
             )
     return params

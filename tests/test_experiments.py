@@ -9,8 +9,13 @@ import pytest
 from nanogel_jax import io
 from nanogel_jax.experiments import pull
 from nanogel_jax.experiments.pull import PairedPull, run_pull
-from nanogel_jax.experiments.readings import (_relative_difference, fracture_verdict, plans,
-                                             stress_verdict, stretch_claims)
+from nanogel_jax.experiments.readings import (
+    _relative_difference,
+    fracture_verdict,
+    plans,
+    stress_verdict,
+    stretch_claims,
+)
 
 TINY = PairedPull(3, 4, 5e-3, seeds=(0, 1), max_strain=0.1, integrator="euler", dt=0.04)
 

@@ -130,7 +130,8 @@ def test_stack_states_refuses_what_cannot_be_one_batch(x64):
     before = simulate.trace_count()
     a, b = ng.make_model(2, 3), ng.make_model(2, 4)
     s0 = ng.init_state(a, 0, jnp.float32)
-    with pytest.raises(ValueError, match=r"field .positions of state 1 is float32\[8, 7, 2\], of state 0 float32\[6"):
+    with pytest.raises(ValueError, match=r"field .positions of state 1 is float32\[8, 7, 2\], "
+                                         r"of state 0 float32\[6"):
         ng.stack_states([s0, ng.init_state(b, 1, jnp.float32)])
     with pytest.raises(ValueError, match="of state 1 is float64.*one precision"):
         ng.stack_states([s0, ng.init_state(a, 1, jnp.float64)])

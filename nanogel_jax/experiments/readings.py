@@ -111,8 +111,8 @@ def stress_verdict(fast, ref, below) -> tuple[str, float, float]:
     :data:`STRESS_TOLERANCE` of the default's peak; ``fails`` when at some record the
     difference exceeds it by more than 3 standard errors of the paired difference (the
     kinetic draws differ, so part of a difference is sampling noise; 3, not 2, as the
-    largest of many records is tested); else ``unresolved``. Returns the verdict, the largest difference over the peak, and that
-    difference in standard errors.
+    largest of many records is tested); else ``unresolved``. Returns the verdict, the
+    largest difference over the peak, and that difference in standard errors.
     """
     peak = float(np.max(np.asarray(ref, float).mean(axis=0)))  # of the whole mean curve
     fast, ref = np.asarray(fast, float)[:, below], np.asarray(ref, float)[:, below]

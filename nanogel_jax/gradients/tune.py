@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ..params import _RANGES, Params
+from ..params import RANGES, Params
 from . import differentiate
 
 TRANSFORMS = ("log", "softplus", "identity")
@@ -37,7 +37,7 @@ TRANSFORMS = ("log", "softplus", "identity")
 
 def default_transform(name: str) -> str:
     """``"log"`` for a field that must be > 0, ``"softplus"`` for >= 0, else identity."""
-    lo, hi, lo_in, _ = _RANGES[name]
+    lo, hi, lo_in, _ = RANGES[name]
     if lo == 0.0 and hi == math.inf:
         return "softplus" if lo_in else "log"
     return "identity"
@@ -84,7 +84,7 @@ def _check_fit_inputs(params: Params, wrt, transforms):
         wrt = (wrt,)
     transforms = dict(transforms or {})
     for name in wrt:
-        transforms.setdefault(name, default_transform(name) if name in _RANGES else "identity")
+        transforms.setdefault(name, default_transform(name) if name in RANGES else "identity")
     for name, t in transforms.items():
         if t not in TRANSFORMS:
             raise ValueError(f"transform of {name!r} must be one of {TRANSFORMS}, got {t!r}")

@@ -124,10 +124,32 @@ def write_npz(path: str | Path, **arrays: Any) -> Path:
     return path
 
 
+# What a run writes into its folder: with --overwrite only such a folder is cleared.
+RUN_FOLDER_SUFFIXES = (".json", ".npz", ".png", ".txt", ".md")
+
+
+def _clear_run_folder(path: Path) -> None:
+    """Delete ``path`` if it holds only what runs write (``RunFolderError`` naming the
+    first other entry: --overwrite never deletes a user's files)."""
+    import shutil
+
+    for entry in sorted(path.rglob("*")):
+        if entry.is_dir() and entry.relative_to(path).parts[0] in (PARTS, "figures"):
+            continue
+        if entry.is_dir() or entry.suffix not in RUN_FOLDER_SUFFIXES:
+            raise RunFolderError(
+                f"--overwrite: {entry} is not a file a run writes, so {path} is not cleared; "
+                "choose another --out or empty that folder yourself")
+    shutil.rmtree(path)
+
+
 def open_run_folder(
-    path: str | Path, command: str, options: dict[str, Any], resume: bool = False
+    path: str | Path, command: str, options: dict[str, Any], resume: bool = False,
+    overwrite: bool = False,
 ) -> Path:
-    """Create (or, with ``resume``, reopen) the run folder of ``command`` with ``options``.
+    """Create (or, with ``resume``, reopen) the run folder of ``command`` with ``options``;
+    with ``overwrite``, first clear a folder that holds only files runs write
+    (:data:`RUN_FOLDER_SUFFIXES`, ``parts/``, ``figures/``).
 
     Raises :class:`RunFolderError` (one line naming the folder and what to do) if
     ``path`` is a file or cannot be created or written; if it is a non-empty folder
@@ -141,6 +163,11 @@ def open_run_folder(
     record = {"command": command, "options": to_jsonable(options)}
     if path.exists() and not path.is_dir():
         raise RunFolderError(f"--out {path} is a file, not a run folder; choose another --out")
+    if overwrite and resume:
+        raise RunFolderError("--overwrite and --resume exclude each other: --resume "
+                             "continues the run in --out, --overwrite starts it again")
+    if overwrite and path.exists():
+        _clear_run_folder(path)
     if manifest.exists():
         if not resume:
             raise RunFolderError(

@@ -189,7 +189,8 @@ def preparation_stats(args) -> int:
     seeds = [args.seed0 + o for o in _check_seeds(args)]
     _check_params(params, P=Ps)
     folder = io.open_run_folder(args.out or "runs/preparation", "preparation",
-                                vars_for_manifest(args), resume=args.resume)
+                                vars_for_manifest(args), resume=args.resume,
+                                overwrite=args.overwrite)
     initial = stack_states([init_state(model, s) for s in seeds])
     n0 = np.asarray(bond_counts(initial.bonds)["total"])
     inter_row0 = _inter_row_bonds(model, initial)

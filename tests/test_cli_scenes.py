@@ -165,3 +165,33 @@ def test_every_command_logs_into_its_run_folder(tmp_path, capsys):
     assert "wrote" in entries[0] and "sample_seed0.png" in entries[0]
     assert all("exit 0, wall time" in e for e in entries)
     assert not io.OPENED  # nothing left for the next command
+
+
+def test_overwrite_clears_only_what_runs_write(tmp_path, capsys):
+    """--overwrite starts a run folder again (its old parts gone), also one with parts but
+    no manifest; it refuses a folder holding anything else, and --resume with it."""
+    argv = ["preparation", "--rows", "2", "--cols", "3", "--n-equilibrate", "0",
+            "--seeds", "1", "--no-progress"]
+    out = tmp_path / "run"
+    assert main([*argv, "--out", str(out)]) == 0
+    (out / io.PARTS).mkdir(exist_ok=True)
+    stale = out / io.PARTS / "stale.npz"
+    stale.write_bytes(b"old")
+    capsys.readouterr()
+    assert main([*argv, "--out", str(out)]) == 2  # a run is never overwritten silently
+    _one_error_line(capsys, "already holds a run")
+    assert main([*argv, "--out", str(out), "--overwrite"]) == 0
+    assert not stale.exists() and (out / io.RESULT).exists()
+    assert "overwrite" not in json.loads((out / io.MANIFEST).read_text())["options"]
+    (out / io.MANIFEST).unlink()  # parts without a manifest: refused, or cleared
+    capsys.readouterr()
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_error_line(capsys, "no run manifest")
+    assert main([*argv, "--out", str(out), "--overwrite"]) == 0
+    (out / "notes.docx").write_bytes(b"a user's file")
+    capsys.readouterr()
+    assert main([*argv, "--out", str(out), "--overwrite"]) == 2
+    _one_error_line(capsys, "notes.docx", "not cleared")
+    assert (out / "notes.docx").exists() and (out / io.RESULT).exists()
+    assert main([*argv, "--out", str(out), "--overwrite", "--resume"]) == 2
+    _one_error_line(capsys, "--overwrite and --resume exclude each other")

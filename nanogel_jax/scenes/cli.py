@@ -146,7 +146,7 @@ def _stretch(args) -> int:
     label = units.labels(args.units)
     config = _stretch_config(args)
     folder = io.open_run_folder(args.out or "runs/stretch", "stretch", vars_for_manifest(args),
-                                resume=args.resume)
+                                resume=args.resume, overwrite=args.overwrite)
     total = len(Ps) * config.max_steps(model, float(params.speed), float(params.dt))
     bar = _progress_bar(args, total, "stretch")
     summaries, seeds_of = {}, {}
@@ -257,7 +257,8 @@ def _constant_stress(args, fit: bool) -> int:
         raise ValueError(f"--stress values must be > 0, got {sigmas}")
     config = Creep(horizon=args.horizon, check_every=args.check_every)
     folder = io.open_run_folder(args.out or f"runs/{args.command}", args.command,
-                                vars_for_manifest(args), resume=args.resume)
+                                vars_for_manifest(args), resume=args.resume,
+                                overwrite=args.overwrite)
     bar = _progress_bar(args, len(Ps) * len(sigmas) * config.horizon, args.command)
     per_P, seeds_of = {}, {}
     for k, P in enumerate(Ps):
@@ -352,7 +353,8 @@ def _rate_sweep(args) -> int:
         raise ValueError(f"--speed values must be > 0, got {rates}")
     config = _stretch_config(args)
     folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
-                                vars_for_manifest(args), resume=args.resume)
+                                vars_for_manifest(args), resume=args.resume,
+                                overwrite=args.overwrite)
     total = sum(config.max_steps(model, v, float(params.dt)) for v in model_rates)
     bar = _progress_bar(args, total, "rate-sweep")
     eps = {P: [] for P in Ps}
@@ -434,6 +436,9 @@ def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int) -> N
     g.add_argument("--out", default=None, help="run folder (default runs/<command>)")
     g.add_argument("--resume", action="store_true",
                    help="continue the run in --out (same command and options)")
+    g.add_argument("--overwrite", action="store_true",
+                   help="clear --out first (only a folder holding nothing but the files runs "
+                   "write) and start again")
     g.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no progress bar")
 

@@ -1,5 +1,8 @@
 """Constant-velocity stretch: small-strain modulus against a linear solve; fracture strain."""
 
+import math
+import re
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -124,3 +127,15 @@ def test_stretch_of_a_cut_sample_stops_at_once():
     assert len(snaps) == 1
     with pytest.raises(ValueError, match="speed"):
         run_stretch(model, state, params.replace(speed=0.0), config)
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"max_strain": math.inf}, "max_strain must be a finite number > 0"),
+    ({"record_strain": 0.0}, "record_strain must be a finite number > 0"),
+    ({"record_strain": 0.1, "max_strain": 0.05}, "record_strain (0.1) must not exceed"),
+    ({"confirm_strain": 0.05, "max_strain": 0.05}, "confirm_strain (0.05) must be below"),
+    ({"chunk_records": 0}, "chunk_records must be an integer >= 1"),
+])
+def test_stretch_configuration_refuses_what_gives_no_fracture_strain(values, words):
+    with pytest.raises(ValueError, match=re.escape(words)):
+        Stretch(**values)

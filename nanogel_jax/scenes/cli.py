@@ -109,26 +109,17 @@ def _progress_bar(args, total, desc):
 
 
 def _stretch_config(args):
-    """The :class:`Stretch` of the options; ``ValueError`` naming the options for values
-    that cannot give a fracture strain (non-finite, no record before --max-strain, or no
-    room to confirm a fracture before it)."""
-    import math
-
+    """The :class:`Stretch` of the options; its refusals name the options."""
     from .stretch import Stretch
 
-    for name in ("max_strain", "record_strain", "confirm_strain"):
-        v = getattr(args, name)
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {v}")
-    if args.record_strain > args.max_strain:
-        raise ValueError(f"--record-strain ({args.record_strain:g}) must not exceed "
-                         f"--max-strain ({args.max_strain:g})")
-    if args.confirm_strain >= args.max_strain:
-        raise ValueError(f"--confirm-strain ({args.confirm_strain:g}) must be below "
-                         f"--max-strain ({args.max_strain:g}): a fracture is confirmed only "
-                         "by that much further pull before the end")
-    return Stretch(max_strain=args.max_strain, record_strain=args.record_strain,
-                   confirm_strain=args.confirm_strain)
+    try:
+        return Stretch(max_strain=args.max_strain, record_strain=args.record_strain,
+                       confirm_strain=args.confirm_strain)
+    except ValueError as exc:
+        message = str(exc)
+        for name in ("max_strain", "record_strain", "confirm_strain"):
+            message = message.replace(name, "--" + name.replace("_", "-"))
+        raise ValueError(message) from None
 
 
 def _stretch(args) -> int:

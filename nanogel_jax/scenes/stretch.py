@@ -70,11 +70,21 @@ class Stretch:
     confirm_strain: float = 0.01
 
     def __post_init__(self):
+        """Refuse values that cannot give a fracture strain: non-finite or not > 0, no
+        record before ``max_strain``, or no room to confirm a fracture before it."""
         for name in ("max_strain", "record_strain", "confirm_strain"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v}")
         if not (isinstance(self.chunk_records, int) and self.chunk_records >= 1):
             raise ValueError(f"chunk_records must be an integer >= 1, got {self.chunk_records}")
+        if self.record_strain > self.max_strain:
+            raise ValueError(f"record_strain ({self.record_strain:g}) must not exceed "
+                             f"max_strain ({self.max_strain:g})")
+        if self.confirm_strain >= self.max_strain:
+            raise ValueError(f"confirm_strain ({self.confirm_strain:g}) must be below "
+                             f"max_strain ({self.max_strain:g}): a fracture is confirmed "
+                             "only by that much further pull before the end")
 
     def steps_per_strain(self, model: Model, speed: float, dt: float) -> float:
         r"""Steps per unit strain: :math:`L_0 / (2 V \Delta t)`."""

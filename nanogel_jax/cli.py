@@ -60,7 +60,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="command", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    for command in sub.choices.values():  # read before parsing (nanogel_jax/config.py)
+        command.add_argument("--config", metavar="FILE",
+                             help="options from a TOML or JSON file whose keys are the "
+                             "options (or a run folder's run.json: repeat that run); "
+                             "options on the command line win")
     return parser
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    return next(a.choices for a in parser._actions
+                if isinstance(a, argparse._SubParsersAction))
 
 
 class Terminated(KeyboardInterrupt):
@@ -101,7 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     tee, returned = _Tee(sys.stdout), False
     try:
         with contextlib.redirect_stdout(tee):
-            args = build_parser().parse_args(argv)
+            parser = build_parser()
+            words = list(sys.argv[1:] if argv is None else argv)
+            if any(w == "--config" or w.startswith("--config=") for w in words):
+                from .config import expand
+
+                words = expand(words, _subcommands(parser))
+            args = parser.parse_args(words)
             command = f"nanogel {args.command}"
             code = int(args.func(args) or 0)
         returned, status = True, f"exit {code}"

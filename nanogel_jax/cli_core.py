@@ -264,7 +264,7 @@ def vars_for_manifest(args) -> dict:
     if "dt" in options and options["dt"] is None:  # the preset's step, as a number
         options["dt"] = PRESETS.get(options.get("preset", "default"), PRESETS["default"])["dt"]
     return {k: v for k, v in options.items()
-            if k not in ("func", "out", "resume", "overwrite", "command", "progress")
+            if k not in ("func", "out", "resume", "overwrite", "command", "progress", "config")
             and not (k in IMPLICIT_OPTIONS and v == IMPLICIT_OPTIONS[k])}
 
 

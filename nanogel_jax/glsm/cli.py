@@ -50,7 +50,7 @@ def _params(args) -> GelParams:
 
 
 def _options(args) -> dict:
-    return {k: v for k, v in vars(args).items() if k not in ("out", "func")}
+    return {k: v for k, v in vars(args).items() if k not in ("out", "func", "config")}
 
 
 

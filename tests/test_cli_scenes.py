@@ -103,6 +103,8 @@ def test_stretch_in_bond_units_is_the_intra_stretch_at_the_converted_speed(tmp_p
     for key in ("stress_mean", "stress_std", "drag_stress_mean", "peak_stress", "drag_at_peak"):
         np.testing.assert_allclose(pb[key], np.asarray(pi[key]) / r, rtol=1e-12, atol=0)
     np.testing.assert_array_equal(pb["P_of_strain"], pi["P_of_strain"])
+    # a pull this fast is drag-dominated: both readings say so alike in result.json
+    assert b["warnings"]["1"] and b["warnings"] == i["warnings"]
 
 
 def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, capsys):

@@ -139,3 +139,20 @@ def test_stretch_of_a_cut_sample_stops_at_once():
 def test_stretch_configuration_refuses_what_gives_no_fracture_strain(values, words):
     with pytest.raises(ValueError, match=re.escape(words)):
         Stretch(**values)
+
+
+def test_drag_warnings_name_a_drag_dominated_or_never_tense_pull():
+    from nanogel_jax.scenes.stretch import drag_warnings
+
+    stress = np.array([-0.2, 0.0, 0.5, 1.0, 0.3])
+    quiet = {"stress_mean": stress, "drag_stress_mean": np.full(5, 0.1),
+             "peak_stress": np.array([1.0, 0.9])}
+    assert drag_warnings(quiet) == []
+    # drag 0.6 of the peak before it: drag-dominated; after the peak it does not count
+    loud = dict(quiet, drag_stress_mean=np.array([0.1, 0.6, 0.2, 0.2, 0.9]))
+    (w,) = drag_warnings(loud)
+    assert "drag-dominated" in w and "0.60 of the peak" in w
+    assert drag_warnings(dict(quiet, drag_stress_mean=np.array([0.1, 0.2, 0.2, 0.2, 0.9]))) == []
+    never = dict(quiet, stress_mean=-np.abs(stress), peak_stress=np.array([-0.1, -0.2]))
+    (w,) = drag_warnings(never)
+    assert "never becomes positive" in w

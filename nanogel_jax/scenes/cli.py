@@ -124,7 +124,7 @@ def _stretch_config(args):
 
 def _stretch(args) -> int:
     from . import plots
-    from .stretch import run_stretch, summarise, summary_in_units
+    from .stretch import drag_warnings, run_stretch, summarise, summary_in_units
 
     model, params = model_and_params(args, loading="velocity")
     Ps = _values(args.P, [params.P])
@@ -162,6 +162,7 @@ def _stretch(args) -> int:
         summaries[P] = summary_in_units(summarise(arrays), args.units, params)
     if bar:
         bar.close()
+    warned = {P: drag_warnings(s) for P, s in summaries.items()}
     result = {
         "command": "stretch", "versions": io.versions(), "params": params.to_dict(),
         **_units_record(args, params), "P": Ps,
@@ -178,6 +179,7 @@ def _stretch(args) -> int:
         "speed": float(speed), "record_every_steps": config.record_every(
             model, float(params.speed), float(params.dt)),
         "per_P": {f"{P:g}": _jsonable_summary(s) for P, s in summaries.items()},
+        "warnings": {f"{P:g}": w for P, w in warned.items() if w},
     }
     io.write_json(folder / io.RESULT, result)
     io.write_npz(folder / "result.npz", **{f"P{P:g}_{k}": v for P, s in summaries.items()
@@ -191,6 +193,9 @@ def _stretch(args) -> int:
               f"{s['fracture_strain_sem']:.4f} (sem; {s['n_fractured']}/{args.seeds} "
               f"fractured); peak stress {np.mean(s['peak_stress']):.4g}, drag at peak "
               f"{np.mean(s['drag_at_peak']):.3g} ({label['stress']})")
+    for P, found in result["warnings"].items():
+        for w in found:
+            print(f"warning (P = {P}): {w}")
     print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
     return 0
 

@@ -220,6 +220,32 @@ def summarise(records) -> dict:
     return out
 
 
+# A pull whose drag before the peak reaches this share of the peak stress is
+# drag-dominated: the fixed edge sees a fraction of the force at the moving clamp.
+DRAG_SHARE = 0.5
+
+
+def drag_warnings(summary: dict, share: float = DRAG_SHARE) -> list[str]:
+    r"""What makes a pull's stress-strain curve untrustworthy as a material property:
+    the mean drag before the mean stress peak above ``share`` of that peak
+    (:math:`\max_{\varepsilon \le \varepsilon_{peak}} \sigma_{drag} > s\,\sigma_{peak}`),
+    or a fixed-edge stress that never becomes positive (no realisation is pulled into
+    tension before it fails). Empty when neither holds."""
+    stress, drag = np.asarray(summary["stress_mean"]), np.asarray(summary["drag_stress_mean"])
+    i = int(np.argmax(stress))
+    peak = float(stress[i])
+    out = []
+    if not np.any(np.asarray(summary["peak_stress"]) > 0):
+        out.append("the fixed-edge stress never becomes positive: no realisation is pulled "
+                   "into tension before it fails (a slower pull lets the sample relax)")
+    elif float(np.max(drag[:i + 1])) > share * peak:
+        out.append(f"drag-dominated pull: the mean viscous drag before the peak reaches "
+                   f"{float(np.max(drag[:i + 1])) / peak:.2f} of the peak stress (warning "
+                   f"above {share:g}); the fixed edge sees a fraction of the clamp's force, "
+                   "so pull slower to measure the material")
+    return out
+
+
 def summary_in_units(summary: dict, units: str, params: Params) -> dict:
     r"""``summary`` with its :data:`STRESS_SUMMARIES` in the reading ``units``:
     :math:`\sigma/\kappa_{bond} = (\sigma/\kappa)\,\kappa/\kappa_{inter}` for ``"bond"``

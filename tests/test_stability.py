@@ -1,4 +1,4 @@
-"""Stability at the extremes (issue 7): each runs correctly or stops with a clear report.
+"""Stability at the extremes: each runs correctly or stops with a clear report.
 
 Small samples (2x3, 3x4) keep these cheap; the largest stable dt per integrator and
 the ensemble extremes are benchmark rows (benchmarks/speed_accuracy.py).

@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
     command = "nanogel"
-    first = len(io.OPENED)
+    outer, io.OPENED = io.OPENED, []  # the folders this command opens (a nested one: its own)
     tee, returned = _Tee(sys.stdout), False
     try:
         with contextlib.redirect_stdout(tee):
@@ -130,12 +130,13 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         code = 143 if isinstance(exc, Terminated) else 130
         status = f"exit {code} ({what})"
+    finally:
+        opened, io.OPENED = io.OPENED, outer
     wall = time.perf_counter() - t0
     line = " ".join(sys.argv[1:] if argv is None else argv)
-    for folder in dict.fromkeys(io.OPENED[first:]):
+    for folder in dict.fromkeys(opened):
         io.append_log(folder, f"## {started} nanogel {line}\n{tee.copy.getvalue()}"
                               f"{status}, wall time {wall:.1f} s\n\n")
-    del io.OPENED[first:]
     if returned and getattr(args, "verbose_time", True):
         print(f"[{args.command}] wall time {wall:.1f} s", file=sys.stderr)
     return code

@@ -25,8 +25,9 @@ MANIFEST = "run.json"
 RESULT = "result.json"
 LOG = "log.txt"  # every command run in the folder: its line, output, status, wall time
 
-# run folders opened by the command lines now running (nanogel_jax.cli logs into them)
-OPENED: list[Path] = []
+# The run folders opened while a command line runs (nanogel_jax.cli logs into them);
+# None outside one (library use keeps no list).
+OPENED: list[Path] | None = None
 
 
 class RunFolderError(ValueError):
@@ -190,7 +191,8 @@ def open_run_folder(
             )
         if not os.access(path, os.W_OK | os.X_OK):
             raise RunFolderError(f"run folder {path} is not writable; cannot continue it")
-        OPENED.append(path)
+        if OPENED is not None:
+            OPENED.append(path)
         return path
     try:
         non_empty = path.exists() and any(path.iterdir())
@@ -210,7 +212,8 @@ def open_run_folder(
         raise RunFolderError(
             f"cannot create run folder {path}: {exc.strerror or exc}; choose another --out"
         ) from None
-    OPENED.append(path)
+    if OPENED is not None:
+        OPENED.append(path)
     return path
 
 

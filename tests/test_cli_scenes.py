@@ -166,7 +166,9 @@ def test_every_command_logs_into_its_run_folder(tmp_path, capsys):
     assert f"nanogel {' '.join(argv)}" in entries[0]
     assert "wrote" in entries[0] and "sample_seed0.png" in entries[0]
     assert all("exit 0, wall time" in e for e in entries)
-    assert not io.OPENED  # nothing left for the next command
+    assert io.OPENED is None  # outside a command line nothing is collected
+    io.open_run_folder(tmp_path / "library", "draw", {})  # library use: no list grows
+    assert io.OPENED is None
 
 
 def test_overwrite_clears_only_what_runs_write(tmp_path, capsys):

@@ -28,7 +28,8 @@ _EXPORTS = {
     "Params": "params", "validate": "params",
     "draw_sample": "plotting",
     "prepare": "scenes.prepare",
-    "NonFiniteError": "simulate", "Trajectory": "simulate", "run": "simulate",
+    "CapacityError": "errors", "NonFiniteError": "errors",
+    "Trajectory": "simulate", "run": "simulate",
     "BondTable": "state", "NetworkState": "state", "bond_counts": "state",
     "describe_error": "state",
 }

@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from .errors import CapacityError
+
 COMMAND_MODULES = (
     "nanogel_jax.cli_core",
     "nanogel_jax.glsm.cli",
@@ -121,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             command = f"nanogel {args.command}"
             code = int(args.func(args) or 0)
         returned, status = True, f"exit {code}"
-    except (ValueError, TypeError, FileExistsError, FloatingPointError) as exc:
+    except (ValueError, TypeError, FileExistsError, FloatingPointError, CapacityError) as exc:
         print(f"{command}: error: {exc}", file=sys.stderr)
         code, status = 2, f"exit 2 ({exc})"
     except KeyboardInterrupt as exc:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
 import math
 import time
 
@@ -120,46 +119,11 @@ def model_and_params(args, loading: str = "free", **overrides):
     return model, params
 
 
-# Real-axis stability limit of each explicit integrator: a decaying mode of rate lambda is
-# integrated stably only while dt * lambda <= this (RK4: 2.785...).
-STABILITY_LIMIT = {"euler": 2.0, "heun": 2.0, "rk4": 2.785293563405282}
-
-
-@functools.lru_cache(maxsize=None)
-def _hexagon_stiffest_rate() -> float:
-    """Largest eigenvalue of the Hessian of one gel unit's 12 intra springs at rest, in
-    units of kappa (12.81): a lower bound on the fastest relaxation rate of the network
-    (mu kappa times it; the inter-unit bonds only raise it), so a dt beyond
-    ``STABILITY_LIMIT / (mu kappa 12.81)`` diverges whatever the sample."""
-    import numpy as np
-
-    from .lattice import unit_offsets
-    from .params import LSM_A
-
-    x = unit_offsets()
-    springs = [(0, k) for k in range(1, 7)] + [(k, k % 6 + 1) for k in range(1, 7)]
-    h = np.zeros((14, 14))
-    for i, j in springs:
-        d = x[j] - x[i]
-        r = float(np.linalg.norm(d))
-        n = np.outer(d, d) / r**2
-        # U = (r^2 + a/r)/2: radial stiffness U'' = 1 + a/r^3, transverse U'/r = 1 - a/(2r^3)
-        k = (1 + LSM_A / r**3) * n + (1 - 0.5 * LSM_A / r**3) * (np.eye(2) - n)
-        for a, b, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
-            h[2 * a:2 * a + 2, 2 * b:2 * b + 2] += sign * k
-    return float(np.linalg.eigvalsh(h)[-1])
-
-
-def dt_limit(integrator: str, kappa: float, mobility: float) -> float:
-    """The dt beyond which ``integrator`` diverges on the intra-unit springs alone."""
-    return STABILITY_LIMIT[integrator] / (float(mobility) * float(kappa) *
-                                          _hexagon_stiffest_rate())
-
-
 def check_model_options(args, params: Params, integrator: str | None = None) -> None:
     """Refuse, with one ``ValueError`` naming the option, the sample, model and parameter
     values that cannot run (before anything is compiled or written); ``integrator``
     defaults to ``--integrator``."""
+    from . import stability
     from .params import validate
 
     integrator = integrator or args.integrator
@@ -169,13 +133,9 @@ def check_model_options(args, params: Params, integrator: str | None = None) -> 
         raise ValueError(f"--row-gap must be a finite number > 0, got {args.row_gap}")
     if not (math.isfinite(args.skin) and args.skin >= 0):
         raise ValueError(f"--skin must be a finite number >= 0, got {args.skin}")
-    limit = dt_limit(integrator, params.kappa, params.mobility)
-    if not params.dt < limit:
-        raise ValueError(
-            f"--dt {params.dt:g} is beyond the stability limit of the {integrator} "
-            f"integrator ({limit:.4g} at --kappa {params.kappa:g} and --mobility "
-            f"{params.mobility:g}: dt < {STABILITY_LIMIT[integrator]:.4g} / "
-            f"({_hexagon_stiffest_rate():.4g} mobility kappa)); the run would diverge")
+    if not params.dt < stability.dt_limit(integrator, params.kappa, params.mobility):
+        limit = stability.describe_limit(integrator, params.kappa, params.mobility, True)
+        raise ValueError(f"--dt {params.dt:g} is beyond {limit}; the run would diverge")
 
 
 def _demo(args) -> int:

@@ -34,6 +34,7 @@ import math
 from collections import Counter
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 SQRT3 = math.sqrt(3.0)
 N_LOCAL = 7
@@ -119,15 +120,28 @@ class Topology:
     def candidate_pairs(self, r_max: float, positions: np.ndarray | None = None) -> np.ndarray:
         """All perimeter pairs ``(i, j)``, ``i < j``, of different units closer than ``r_max``.
 
-        Returns an int array ``(n_pairs, 2)`` of perimeter indices (brute force; for
-        building, not for the compiled loop).
+        Returns an int array ``(n_pairs, 2)`` of perimeter indices in lexicographic order
+        (a k-d tree search, for building, not for the compiled loop).
         """
-        pp = self.perimeter_positions0 if positions is None else positions
+        pp = self.perimeter_positions0 if positions is None else np.asarray(positions)
         unit = self.perimeter_unit()
-        d = np.linalg.norm(pp[:, None, :] - pp[None, :, :], axis=-1)
-        ok = (d < r_max - _CUT_TOL) & (unit[:, None] != unit[None, :])
-        i, j = np.nonzero(np.triu(ok, 1))
-        return np.stack([i, j], axis=1).astype(np.int32)
+        ij = cKDTree(pp).query_pairs(r_max, output_type="ndarray").astype(np.int64)
+        ij = np.sort(ij, axis=1)
+        d = np.linalg.norm(pp[ij[:, 0]] - pp[ij[:, 1]], axis=-1)
+        ij = ij[(d < r_max - _CUT_TOL) & (unit[ij[:, 0]] != unit[ij[:, 1]])]
+        return ij[np.lexsort((ij[:, 1], ij[:, 0]))].astype(np.int32).reshape(-1, 2)
+
+    def candidate_counts(self, r_max: float) -> np.ndarray:
+        """An upper bound on the candidate pairs of each perimeter node of the undeformed
+        sample, ``(n_perimeter,)``: the other perimeter nodes within ``r_max``, its own
+        unit's included, counted without listing the pairs (memory estimates)."""
+        pp = self.perimeter_positions0
+        return cKDTree(pp).query_ball_point(pp, r_max, return_length=True) - 1
+
+    def unit_neighbour_counts(self, r_max: float) -> np.ndarray:
+        """Unit centres within ``r_max`` of each unit centre (itself included)."""
+        centres = self.positions0[:, 0, :]
+        return cKDTree(centres).query_ball_point(centres, r_max, return_length=True)
 
     def notch_pair_slots(self, pairs: np.ndarray, column: int) -> np.ndarray:
         """Mask of ``pairs`` joining bottom-row units ``column`` and ``column + 1``."""

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import candidates, draws, integrators, kinetics, potentials
+from . import candidates, draws, integrators, kinetics, memory, potentials
 from . import chemistry as chemistry_lib
 from .lattice import Topology, build_topology, initial_bonds
 from .params import Params
@@ -108,6 +108,7 @@ class Model:
             raise ValueError(f"refresh_every must be an integer >= 1, got {self.refresh_every!r}")
         if not self.skin >= 0:
             raise ValueError(f"skin must be >= 0, got {self.skin}")
+        _check_sample_memory(self.topology, self.r_keep, self.skin)
         pairs = self.topology.candidate_pairs(self.r_keep)
         if self.incident_capacity is None:
             need = int(np.bincount(pairs.ravel()).max()) if len(pairs) else 0
@@ -208,6 +209,21 @@ def _check_loaded_width(cols, loading) -> None:
             f"cols must be >= 2 for loading {loading!r}, got {cols}: in a sample one unit "
             "wide the left and right edges are the same units, so no inter-unit bond "
             "carries the load and the sample cannot fracture")
+
+
+def _check_sample_memory(topology: Topology, r_keep: float, skin: float) -> None:
+    """Refuse, before any pair is listed, a sample whose building or one realisation's
+    compiled run would not fit in this machine's memory (``memory`` module)."""
+    counts = topology.candidate_counts(r_keep)
+    n_pairs = int(counts.sum()) // 2
+    units = topology.unit_neighbour_counts(candidates.unit_cutoff(topology.r_cut, skin))
+    state = memory.state_bytes(max(64, math.ceil(1.5 * n_pairs)), topology.n_perimeter,
+                               max(8, int(counts.max(initial=0))), topology.n_units,
+                               math.ceil(1.5 * int(units.max(initial=1))))
+    need = max(memory.build_bytes(topology.n_units) + 24 * n_pairs, memory.run_bytes(state))
+    memory.check_fits(
+        f"a {topology.rows}x{topology.cols} sample (r_cut + skin = {r_keep:g}: about "
+        f"{n_pairs} candidate pairs, {topology.n_units} units)", need)
 
 
 def make_model(rows: int, cols: int, **options) -> Model:

@@ -122,12 +122,14 @@ def describe_range(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
     return f"{left}{lo:g}, {hi:g}{right}"
 
 
-def validate(params: Params) -> Params:
+def validate(params: Params, *, batch: int | None = None) -> Params:
     """Check every concrete leaf of ``params`` against its allowed range.
 
-    Raises ``TypeError`` for a non-numeric or non-scalar leaf and ``ValueError`` naming
-    the field and its allowed range otherwise. Traced leaves (inside ``jit``) are
-    skipped: validation happens at the public entry points, before compilation.
+    Raises ``TypeError`` for a non-numeric leaf or one of the wrong shape and
+    ``ValueError`` naming the field, the member and its allowed range otherwise. With
+    ``batch = B`` (the parameters of a batched run) a leaf may also be a vector of ``B``
+    members, each checked (``P[1] = 1.5``). Traced leaves (inside ``jit``) are skipped:
+    validation happens at the public entry points, before compilation.
     """
     if not isinstance(params, Params):
         raise TypeError(f"params must be a nanogel_jax.Params, got {type(params).__name__}")
@@ -141,14 +143,16 @@ def validate(params: Params) -> Params:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
             raise TypeError(f"parameter {name} must be a real number, got {value!r}") from None
-        if arr.ndim != 0:
-            raise TypeError(f"parameter {name} must be a scalar, got shape {arr.shape}")
-        x = float(arr)
-        ok = np.isfinite(x)
-        ok = ok and (x > lo or (lo_in and x == lo)) and (x < hi or (hi_in and x == hi))
-        if not ok:
-            raise ValueError(
-                f"parameter {name} = {x!r} is outside its allowed range "
-                f"{describe_range(lo, hi, lo_in, hi_in)}"
-            )
+        if arr.ndim != 0 and (batch is None or arr.shape != (batch,)):
+            wanted = "a scalar" if batch is None else f"a scalar or a vector of {batch} members"
+            raise TypeError(f"parameter {name} must be {wanted}, got shape {arr.shape}")
+        for i, x in enumerate(arr.reshape(-1).tolist()):
+            ok = np.isfinite(x)
+            ok = ok and (x > lo or (lo_in and x == lo)) and (x < hi or (hi_in and x == hi))
+            if not ok:
+                where = f"{name}[{i}]" if arr.ndim else name
+                raise ValueError(
+                    f"parameter {where} = {x!r} is outside its allowed range "
+                    f"{describe_range(lo, hi, lo_in, hi_in)}"
+                )
     return params

@@ -30,9 +30,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import candidates
+from . import candidates, stability
 from . import observables as observables_lib
 from .distributed import BATCH_MESH_AXIS
+from .errors import CapacityError, CapacityWarning, NonFiniteError
 from .model import Model, make_step
 from .params import Params, validate
 from .state import (
@@ -53,14 +54,6 @@ _TRACES: Counter = Counter()
 def trace_count() -> int:
     """How many times a chunk function has been traced (compiled) in this process."""
     return sum(_TRACES.values())
-
-
-class CapacityWarning(UserWarning):
-    """A fixed capacity overflowed inside the compiled loop and was grown on the host."""
-
-
-class NonFiniteError(FloatingPointError):
-    """A run produced non-finite values; the message names the quantity and the step."""
 
 
 @dataclasses.dataclass
@@ -214,6 +207,20 @@ def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
     return state.replace(bonds=bonds, neighbours=neighbours)
 
 
+def _diverging_dt(model: Model, params: Params) -> str | None:
+    """Why a run whose capacity overflowed diverges, if its ``dt`` is at or beyond the
+    integrator's stability limit (``stability``); ``None`` otherwise or when traced."""
+    values = (params.dt, params.kappa, params.mobility)
+    if any(isinstance(x, jax.core.Tracer) for x in values):
+        return None
+    try:
+        stability.check_dt(model.integrator, *values)
+    except ValueError as exc:
+        return (f"{exc}, and more capacity cannot help a diverging run (the nodes fly "
+                "apart and meet ever more candidates): reduce dt")
+    return None
+
+
 def _capacities(state: NetworkState) -> tuple[int, int, int]:
     return (state.bonds.capacity, state.bonds.incident_capacity,
             state.neighbours.idx.shape[-1])
@@ -279,8 +286,7 @@ def run(
         ``(state, trajectory)``.
     """
     check_state(model, state)
-    if all(jnp.ndim(x) == 0 for x in jax.tree_util.tree_leaves(params)):
-        validate(params)
+    validate(params, batch=int(np.shape(state.step)[0]) if np.ndim(state.step) == 1 else None)
     n_steps = _check_int("n_steps", n_steps, 1)
     record_every = n_steps if record_every is None else _check_int("record_every", record_every, 1)
     if n_steps % record_every:
@@ -325,18 +331,25 @@ def run(
         error = np.asarray(new.error)
         codes = np.bitwise_or.reduce(error.ravel()) if error.size else 0
         if codes & OVERFLOW_BITS:
-            if grows >= max_grow:
-                raise RuntimeError(f"capacity still overflowing after {grows} growths: "
-                                   f"{describe_error(int(codes))}")
             over = np.flatnonzero((error.reshape(-1) & OVERFLOW_BITS) != 0)
             steps = np.asarray(new.error_step).reshape(-1)[over]
+            where = (f"{describe_error(int(codes & OVERFLOW_BITS))} in realisation(s) "
+                     f"{over.tolist()} at step(s) {steps.tolist()}")
+            diverging = _diverging_dt(model, params)
+            if diverging:
+                raise CapacityError(f"{where}: {diverging}")
+            if grows >= max_grow:
+                raise CapacityError(
+                    f"{where}, still after {grows} growths to (slots, incident, neighbours) "
+                    f"= {_capacities(state)}: a cut-off r_cut + skin = "
+                    f"{float(np.max(params.r_cut)) + model.skin:g} far above the default "
+                    f"2.2 lists many candidate pairs per node, or the sample is being "
+                    f"crushed together; pass max_grow to allow more growths")
             old = _capacities(state)
             state = grow(model, state, int(codes & OVERFLOW_BITS))
-            warnings.warn(
-                f"{describe_error(int(codes & OVERFLOW_BITS))} in realisation(s) "
-                f"{over.tolist()} at step(s) {steps.tolist()}: grew (slots, incident, "
-                f"neighbours) from {old} to {_capacities(state)} and reran the chunk",
-                CapacityWarning, stacklevel=2)
+            warnings.warn(f"{where}: grew (slots, incident, neighbours) from {old} to "
+                          f"{_capacities(state)} and reran the chunk", CapacityWarning,
+                          stacklevel=2)
             grows += 1
             continue
         if codes:

@@ -174,6 +174,22 @@ def test_r_cut_sets_the_initial_bonds_too():
     assert default.incident_capacity == 8
 
 
+def test_a_sample_too_large_for_memory_is_refused_with_the_size_it_needs(tmp_path, capsys,
+                                                                      monkeypatch):
+    """`--rows 10000`: refused from the counted candidate pairs before any pair is
+    listed (the all-distances search once asked for 5 TiB here), naming the size."""
+    from nanogel_jax import memory
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 8 * 2**30)
+    out = tmp_path / "run"
+    argv = ["stretch", "--rows", "10000", "--cols", "10", "--seeds", "1", "--out", str(out)]
+    assert main(argv) == 2
+    line = _one_error_line(capsys, "a 10000x10 sample", "candidate pairs", "100000 units",
+                           "GiB of memory", "8 GiB available")
+    assert float(line.split("about ")[-1].split(" GiB")[0]) > 8
+    assert not out.exists()
+
+
 # --- 5. unusable --out: one line, no traceback ------------------------------------------
 
 

@@ -91,3 +91,36 @@ def test_bad_types():
         build_topology(2.5, 4)
     with pytest.raises(ValueError, match="rows must be >= 1"):
         ng.make_model(0, 4)
+
+
+def _brute_force_pairs(t, r_max, pp):
+    """Every perimeter pair of different units closer than r_max, from all distances."""
+    unit = t.perimeter_unit()
+    d = np.linalg.norm(pp[:, None, :] - pp[None, :, :], axis=-1)
+    i, j = np.nonzero(np.triu((d < r_max - 1e-9) & (unit[:, None] != unit[None, :]), 1))
+    return np.stack([i, j], axis=1).astype(np.int32)
+
+
+@pytest.mark.parametrize("rows,cols,row_gap", [(1, 1, 1.3), (3, 5, 1.3), (12, 15, 1.3),
+                                               (5, 7, 0.2), (4, 4, 3.0)])
+def test_candidate_search_equals_all_distances(rows, cols, row_gap):
+    """The k-d tree search lists exactly the pairs (and in the order) of the all-distances
+    search, on the lattice (where many pairs sit exactly at r_c = 2) and on jittered
+    positions; the per-node counts for memory estimates bound the true counts from above
+    by at most the node's own unit (5) and the pairs at exactly r_max."""
+    t = build_topology(rows, cols, row_gap=row_gap)
+    rng = np.random.default_rng(rows * cols)
+    for r_max in (1.0001, 2.0, 2.2, 3.7, 50.0):
+        for pp in (t.perimeter_positions0,
+                   t.perimeter_positions0 + rng.normal(0, 0.3, t.perimeter_positions0.shape)):
+            pos = None if pp is t.perimeter_positions0 else pp
+            got = t.candidate_pairs(r_max, pos)
+            want = _brute_force_pairs(t, r_max, pp)
+            assert got.dtype == want.dtype and got.shape == want.shape
+            np.testing.assert_array_equal(got, want)
+        true = np.bincount(t.candidate_pairs(r_max).ravel(), minlength=t.n_perimeter)
+        bound = t.candidate_counts(r_max)
+        d = np.linalg.norm(t.perimeter_positions0[:, None] - t.perimeter_positions0[None],
+                           axis=-1)
+        at_cut = (np.abs(d - r_max) < 1e-9).sum(axis=1)
+        assert np.all(bound >= true) and np.all(bound - true <= 5 + at_cut)

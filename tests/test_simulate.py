@@ -1,3 +1,5 @@
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -145,6 +147,26 @@ def test_stack_states_refuses_what_cannot_be_one_batch(x64):
     assert ng.stack_states([s0, ng.init_state(a, 1, jnp.float32)]).positions.shape[0] == 2
 
 
+def test_batched_parameters_are_validated_per_member_before_compiling():
+    """A batched run checks every member of a vector parameter, naming it; a vector in
+    an unbatched run, or one of the wrong length, is a TypeError. Nothing is traced."""
+    model = ng.make_model(2, 3, loading="stress")
+    batch = ng.stack_states([ng.init_state(model, s) for s in (0, 1)])
+    before = simulate.trace_count()
+    for field, values, member in (("P", [0.8, 1.5], "P[1] = 1.5"),
+                                  ("dt", [-0.01, 0.01], "dt[0] = -0.01"),
+                                  ("kT", [2.8e-4, np.nan], "kT[1] = nan")):
+        with pytest.raises(ValueError, match=re.escape(f"parameter {member} is outside")):
+            ng.run(model, batch, ng.Params(**{field: np.asarray(values)}), 10)
+    with pytest.raises(TypeError, match="parameter P must be a scalar or a vector of 2 "
+                                        r"members, got shape \(3,\)"):
+        ng.run(model, batch, ng.Params(P=np.full(3, 0.8)), 10)
+    with pytest.raises(TypeError, match=r"parameter P must be a scalar, got shape \(2,\)"):
+        ng.run(model, ng.init_state(model, 0), ng.Params(P=np.full(2, 0.8)), 10)
+    assert simulate.trace_count() == before
+    ng.run(model, batch, ng.Params(P=np.asarray([0.8, 1.0])), 10)  # in range: runs
+
+
 def test_nonfinite_run_stops_and_reports_step():
     model = ng.make_model(2, 3, kinetics=False)
     state = ng.init_state(model, 0)
@@ -182,6 +204,32 @@ def test_overflow_grows_capacity_and_continues():
     assert int(grown.error) == 0
     np.testing.assert_allclose(np.asarray(grown.positions), np.asarray(big.positions),
                                atol=1e-4)
+
+
+def test_a_capacity_that_keeps_overflowing_stops_naming_the_cause():
+    """Allowed no growth, the tight table of the test above stops with a CapacityError
+    naming the overflow, the capacities and the likely causes (not a bare RuntimeError)."""
+    base = ng.make_model(2, 4, loading="stress")
+    tight = base.replace(slot_capacity=len(base.topology.candidate_pairs(base.r_keep)) + 1,
+                         incident_capacity=5)
+    with pytest.raises(ng.CapacityError, match=r"realisation\(s\) \[0\] at step\(s\) \[\d+\], "
+                       r"still after 0 growths .* r_cut \+ skin = 2.2 .* max_grow"):
+        ng.run(tight, ng.init_state(tight, 0), ng.Params(stress=0.05, P=0.0), 300, max_grow=0)
+
+
+def test_a_diverging_dt_stops_at_its_first_overflow_naming_the_stability_limit():
+    """RK4 at dt = 0.25, beyond its limit 2.785 / 12.81 = 0.217: the exploding sample
+    overflows its incident lists within a few steps; the run stops there, without
+    growing anything, and says that dt is the cause."""
+    import warnings
+
+    model = ng.make_model(3, 5, loading="velocity")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", simulate.CapacityWarning)  # no growth is tried
+        with pytest.raises(ng.CapacityError, match=r"at step\(s\) \[\d+\]: dt = 0.25 is beyond "
+                           r"the stability limit of the rk4 integrator, 0.2174 .* reduce dt"):
+            ng.run(model, ng.init_state(model, 0), ng.Params(dt=0.25, speed=1e-3), 2000,
+                   record_every=100)
 
 
 def test_grow_neighbour_list():

@@ -7,6 +7,9 @@ import jax
 
 ORDER = 1
 STAGES = 1
+# Real-axis stability limit: a mode decaying at rate lambda stays bounded while
+# dt * lambda <= STABILITY (|1 + z| <= 1 for z = -dt lambda).
+STABILITY = 2.0
 
 
 def step(vector_field, t, y, args, dt, k1=None):

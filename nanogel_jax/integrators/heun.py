@@ -9,6 +9,9 @@ import jax
 
 ORDER = 2
 STAGES = 2
+# Real-axis stability limit: a mode decaying at rate lambda stays bounded while
+# dt * lambda <= STABILITY (|1 + z + z^2/2| <= 1 for z = -dt lambda).
+STABILITY = 2.0
 
 
 def step(vector_field, t, y, args, dt, k1=None):

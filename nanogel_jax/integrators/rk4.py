@@ -12,6 +12,9 @@ import jax
 
 ORDER = 4
 STAGES = 4
+# Real-axis stability limit: a mode decaying at rate lambda stays bounded while
+# dt * lambda <= STABILITY (|1 + z + z^2/2 + z^3/6 + z^4/24| <= 1 for z = -dt lambda).
+STABILITY = 2.785293563405282
 
 
 def step(vector_field, t, y, args, dt, k1=None):

@@ -1,0 +1,15 @@
+"""What a run raises or warns when it cannot go on as asked (no JAX import here, so the
+command line can catch them without loading it)."""
+
+
+class CapacityWarning(UserWarning):
+    """A fixed capacity overflowed inside the compiled loop and was grown on the host."""
+
+
+class CapacityError(RuntimeError):
+    """A capacity kept overflowing where growing it cannot help; the message names the
+    likely cause."""
+
+
+class NonFiniteError(FloatingPointError):
+    """A run produced non-finite values; the message names the quantity and the step."""

@@ -1,0 +1,69 @@
+r"""Memory a sample or a batch will need, estimated before anything is built or compiled.
+
+A realisation's state holds, for ``C`` bond slots, ``N_p`` perimeter nodes with ``M``
+incident slots each, ``U`` units with ``K`` unit neighbours each, and float size ``f``:
+
+.. math::
+
+   B_\text{state} = C\,(19 + f) + N_p M\,(4 + f) + U\,(44 f + 4 K)
+
+(slot indices, masks, weights and ranks; incident lists and signs; positions, reference
+and refresh positions, and the unit neighbour list with its reference centres). A
+compiled run keeps about :data:`COMPILED_PER_STATE` times that per realisation (the RK4
+stages, forces per slot and the kinetics' temporaries; measured on 4x5, 8x10 and 12x15 samples with
+``ensemble.estimate_memory``: 9.9, 10.0, 10.2). Building the sample allocates the unit
+neighbour list from all ``U^2`` centre distances (jax-md's dense list without a cell
+list), about ``U^2 (2 f + 5)`` bytes once.
+
+:func:`check_fits` compares an estimate with the memory the machine has available
+(``MemAvailable`` of ``/proc/meminfo``, else the physical memory) and refuses, with the
+size it would need, what cannot fit.
+"""
+
+from __future__ import annotations
+
+import os
+
+COMPILED_PER_STATE = 10.5
+GIB = 2.0**30
+
+
+def available_bytes() -> int | None:
+    """Memory available to a new allocation on this machine (``None`` if unknown)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def state_bytes(n_slots: int, n_perimeter: int, incident: int, n_units: int,
+                unit_neighbours: int, itemsize: int = 4) -> int:
+    """Bytes of one realisation's state (the module docstring's :math:`B_\\text{state}`)."""
+    f = itemsize
+    return int(n_slots * (19 + f) + n_perimeter * incident * (4 + f)
+               + n_units * (44 * f + 4 * unit_neighbours))
+
+
+def run_bytes(state: int, realisations: int = 1) -> int:
+    """Bytes a compiled run of ``realisations`` states of ``state`` bytes each needs."""
+    return int(COMPILED_PER_STATE * state * realisations)
+
+
+def build_bytes(n_units: int, itemsize: int = 4) -> int:
+    """Bytes of the all-pairs unit distances that building a sample allocates once."""
+    return int(n_units**2 * (2 * itemsize + 5))
+
+
+def check_fits(what: str, need: int, available: int | None = None) -> None:
+    """Raise ``ValueError`` if ``need`` bytes exceed what this machine has available."""
+    available = available_bytes() if available is None else available
+    if available is not None and need > available:
+        raise ValueError(f"{what} would need about {need / GIB:.3g} GiB of memory; this "
+                         f"machine has {available / GIB:.3g} GiB available")

@@ -1,0 +1,51 @@
+"""Memory estimates made before a sample is built: the state's size from its counts, and
+a sample that cannot fit refused before any candidate pair is listed."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import nanogel_jax as ng
+from nanogel_jax import lattice, memory
+
+
+def _nbytes(tree):
+    return sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(tree))
+
+
+@pytest.mark.parametrize("rows,cols,options", [(2, 3, {}), (5, 10, {}),
+                                               (4, 6, {"r_cut": 2.6, "skin": 0.5})])
+def test_state_bytes_is_the_size_of_the_state(x64, rows, cols, options):
+    """The formula of the memory module against the arrays of a built state (float32 and
+    float64): equal up to the few scalars (step, key, error codes) it leaves out."""
+    model = ng.make_model(rows, cols, **options)
+    for dtype in (jnp.float32, jnp.float64):
+        state = ng.init_state(model, 0, dtype)
+        estimate = memory.state_bytes(model.slot_capacity, model.topology.n_perimeter,
+                                      model.incident_capacity, model.topology.n_units,
+                                      state.neighbours.idx.shape[-1],
+                                      jnp.dtype(dtype).itemsize)
+        assert 0 <= _nbytes(state) - estimate <= 64
+
+
+def test_a_sample_that_cannot_fit_is_refused_before_its_pairs_are_listed(monkeypatch):
+    def listing(*args, **kwargs):
+        raise AssertionError("candidate pairs listed before the memory check")
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 2**20)  # 1 MiB
+    monkeypatch.setattr(lattice.Topology, "candidate_pairs", listing)
+    with pytest.raises(ValueError, match=r"a 12x15 sample \(r_cut \+ skin = 2.2: about \d+ "
+                                         r"candidate pairs, 180 units\) would need about "
+                                         r"[\d.]+ GiB of memory; this machine has 0.000977 "
+                                         r"GiB available"):
+        ng.make_model(12, 15)
+
+
+def test_check_fits():
+    memory.check_fits("x", 10, available=10)
+    with pytest.raises(ValueError, match="x would need about 2 GiB of memory; this machine "
+                                         "has 1 GiB available"):
+        memory.check_fits("x", 2 * 2**30, available=2**30)
+    assert memory.available_bytes() is None or memory.available_bytes() > 0

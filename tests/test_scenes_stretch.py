@@ -141,18 +141,23 @@ def test_stretch_configuration_refuses_what_gives_no_fracture_strain(values, wor
         Stretch(**values)
 
 
-def test_drag_warnings_name_a_drag_dominated_or_never_tense_pull():
-    from nanogel_jax.scenes.stretch import drag_warnings
+def test_pull_warnings_name_a_drag_dominated_never_tense_or_fallen_apart_pull():
+    from nanogel_jax.scenes.stretch import pull_warnings
 
     stress = np.array([-0.2, 0.0, 0.5, 1.0, 0.3])
+    strain = np.array([0.002, 0.004, 0.006, 0.008, 0.01])
     quiet = {"stress_mean": stress, "drag_stress_mean": np.full(5, 0.1),
-             "peak_stress": np.array([1.0, 0.9])}
-    assert drag_warnings(quiet) == []
+             "peak_stress": np.array([1.0, 0.9]), "strain": strain,
+             "fracture_strain": np.array([0.006, np.nan])}
+    assert pull_warnings(quiet) == []
     # drag 0.6 of the peak before it: drag-dominated; after the peak it does not count
     loud = dict(quiet, drag_stress_mean=np.array([0.1, 0.6, 0.2, 0.2, 0.9]))
-    (w,) = drag_warnings(loud)
+    (w,) = pull_warnings(loud)
     assert "drag-dominated" in w and "0.60 of the peak" in w
-    assert drag_warnings(dict(quiet, drag_stress_mean=np.array([0.1, 0.2, 0.2, 0.2, 0.9]))) == []
+    assert pull_warnings(dict(quiet, drag_stress_mean=np.array([0.1, 0.2, 0.2, 0.2, 0.9]))) == []
     never = dict(quiet, stress_mean=-np.abs(stress), peak_stress=np.array([-0.1, -0.2]))
-    (w,) = drag_warnings(never)
+    (w,) = pull_warnings(never)
     assert "never becomes positive" in w
+    (w,) = pull_warnings(dict(quiet, fracture_strain=np.array([0.004, 0.002])))
+    assert "1 of 2 realisation(s) [1] were disconnected at the first record (strain " \
+           "0.002)" in w and "--kT" in w

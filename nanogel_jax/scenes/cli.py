@@ -124,7 +124,7 @@ def _stretch_config(args):
 
 def _stretch(args) -> int:
     from . import plots
-    from .stretch import drag_warnings, run_stretch, summarise, summary_in_units
+    from .stretch import pull_warnings, run_stretch, summarise, summary_in_units
 
     model, params = model_and_params(args, loading="velocity")
     Ps = _values(args.P, [params.P])
@@ -162,7 +162,7 @@ def _stretch(args) -> int:
         summaries[P] = summary_in_units(summarise(arrays), args.units, params)
     if bar:
         bar.close()
-    warned = {P: drag_warnings(s) for P, s in summaries.items()}
+    warned = {P: pull_warnings(s) for P, s in summaries.items()}
     result = {
         "command": "stretch", "versions": io.versions(), "params": params.to_dict(),
         **_units_record(args, params), "P": Ps,

@@ -225,16 +225,27 @@ def summarise(records) -> dict:
 DRAG_SHARE = 0.5
 
 
-def drag_warnings(summary: dict, share: float = DRAG_SHARE) -> list[str]:
-    r"""What makes a pull's stress-strain curve untrustworthy as a material property:
-    the mean drag before the mean stress peak above ``share`` of that peak
-    (:math:`\max_{\varepsilon \le \varepsilon_{peak}} \sigma_{drag} > s\,\sigma_{peak}`),
+def pull_warnings(summary: dict, share: float = DRAG_SHARE) -> list[str]:
+    r"""What makes a pull's results untrustworthy as a material property: realisations
+    disconnected already at the first record (the prepared sample had fallen apart, so
+    their fracture strain is the first record's strain and measures nothing); the mean
+    drag before the mean stress peak above ``share`` of that peak
+    (:math:`\max_{\varepsilon \le \varepsilon_{peak}} \sigma_{drag} > s\,\sigma_{peak}`);
     or a fixed-edge stress that never becomes positive (no realisation is pulled into
-    tension before it fails). Empty when neither holds."""
+    tension before it fails). Empty when none holds."""
     stress, drag = np.asarray(summary["stress_mean"]), np.asarray(summary["drag_stress_mean"])
     i = int(np.argmax(stress))
     peak = float(stress[i])
     out = []
+    eps_b = np.asarray(summary["fracture_strain"], float)
+    first = float(np.asarray(summary["strain"])[0])
+    at_once = np.flatnonzero(np.isfinite(eps_b) & (eps_b <= first))
+    if at_once.size:
+        out.append(f"{at_once.size} of {eps_b.size} realisation(s) {at_once.tolist()} were "
+                   f"disconnected at the first record (strain {first:.3g}): the prepared "
+                   "sample had fallen apart before the pull, so that fracture strain measures "
+                   "nothing (check --kT, --U0_labile and --U0_stable; `nanogel preparation` "
+                   "counts disconnected samples)")
     if not np.any(np.asarray(summary["peak_stress"]) > 0):
         out.append("the fixed-edge stress never becomes positive: no realisation is pulled "
                    "into tension before it fails (a slower pull lets the sample relax)")

@@ -284,10 +284,16 @@ def stack_states(states: list[NetworkState]) -> NetworkState:
                 for path, x in jax.tree_util.tree_flatten_with_path(state)[0]}
 
     first = fields(states[0])
-    for k, state in enumerate(states[1:], start=1):
-        if type(state) is not type(states[0]):
+    for k, state in enumerate(states):
+        if k and type(state) is not type(states[0]):
             raise ValueError(f"stack_states: state {k} is not a {type(states[0]).__name__} "
                              f"like state 0 (got {type(state).__name__})")
+        if isinstance(state, NetworkState) and jnp.ndim(state.step) != 0:
+            raise ValueError(f"stack_states: state {k} is already a batch (its step has "
+                             f"shape {tuple(jnp.shape(state.step))}): stack each state "
+                             "unbatched (init_state of the same model)")
+        if not k:
+            continue
         leaves = fields(state)
         for name in [*first, *(n for n in leaves if n not in first)]:
             a, b = first.get(name), leaves.get(name)

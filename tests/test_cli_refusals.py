@@ -108,6 +108,7 @@ BAD = [
     (["--kappa", "10", "--dt", "0.05"], ["--dt 0.05", "stability limit", "--kappa 10"]),
     (["--r_cut", "inf"], ["r_cut", "outside its allowed range"]),
     (["--mobility", "0"], ["mobility", "outside its allowed range"]),
+    (["--U0_stable", "-100"], ["U0_stable", "[0, inf)"]),
 ]
 STRETCH_BAD = [
     (["--record-strain", "0.1", "--max-strain", "0.05"], ["--record-strain", "--max-strain"]),
@@ -140,11 +141,28 @@ def test_bad_options_are_refused_before_the_run_folder(tmp_path, capsys, command
     (["draw", "--rows", "2", "--cols", "3", "--kappa_inter", "0"], ["kappa_inter", "(0, inf)"]),
     (["draw", "--rows", "2", "--cols", "3", "--kappa", "-1"], ["kappa", "outside"]),
     (["preparation", *TINY, "--n-equilibrate=-1"], ["--n-equilibrate", ">= 0"]),
+    (["tune", "--target", "no/such/target.npy"], ["--target no/such/target.npy",
+                                                  "no such file"]),
 ])
 def test_other_commands_refuse_before_the_run_folder(tmp_path, capsys, argv, words):
     out = tmp_path / "run"
     assert main([*argv, "--out", str(out)]) == 2
     _one_error_line(capsys, *words)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"not numbers", ["cannot be read"]),
+    (b"0.1 0.2 0.3", ["must hold 10 finite stresses", "got 3 values"]),
+    (b"0.1 " * 9 + b"nan", ["must hold 10 finite stresses", "some not finite"]),
+])
+def test_tune_target_that_is_no_curve_is_refused(tmp_path, capsys, content, words):
+    target = tmp_path / "target.txt"
+    target.write_bytes(content)
+    out = tmp_path / "run"
+    assert main(["tune", "--rows", "2", "--cols", "3", "--steps", "100", "--record-every",
+                 "10", "--target", str(target), "--out", str(out)]) == 2
+    _one_error_line(capsys, f"--target {target}", *words)
     assert not out.exists()
 
 

@@ -139,6 +139,10 @@ def test_stack_states_refuses_what_cannot_be_one_batch(x64):
         ng.stack_states([s0, ng.init_state(a, 1, jnp.float64)])
     with pytest.raises(ValueError, match="state 2 .* each state unbatched"):
         ng.stack_states([s0, s0, ng.stack_states([s0, s0])])
+    pair = ng.stack_states([s0, s0])
+    with pytest.raises(ValueError, match=r"state 0 is already a batch \(its step has shape "
+                                         r"\(2,\)\)"):
+        ng.stack_states([pair, pair])
     with pytest.raises(ValueError, match="empty list"):
         ng.stack_states([])
     with pytest.raises(ValueError, match="not a NetworkState"):

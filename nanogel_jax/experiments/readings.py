@@ -150,12 +150,12 @@ def validation_table(folder: Path) -> list[dict]:
         with np.load(fast / "records.npz") as a, np.load(ref / "records.npz") as b:
             sa, sb, ea, eb = a["stress"], b["stress"], a["strain"], b["strain"]
         n_seeds = len(rf["experiment"]["seeds"])
+        claim_end = float(min(ea[:, -1].max(), eb[:, -1].max()))
+        claim = [_paired_at(r, claim_end) for r in (rf, rr)]
         for k, P in enumerate(rf["experiment"]["P"]):
             sl = slice(k * n_seeds, (k + 1) * n_seeds)
             end = float(min(ea[sl, -1].max(), eb[sl, -1].max()))
-            eps_f, eps_r = (np.minimum(np.nan_to_num(np.asarray(
-                r["per_P"][f"{P:g}"]["fracture_strain"], float), nan=np.inf), end)
-                for r in (rf, rr))
+            eps_f, eps_r = (_censored(r, P, end) for r in (rf, rr))
             rel, ci, n = _relative_difference(eps_f, eps_r)
             y = float(np.nanmin(rr["per_P"][f"{P:g}"]["yield_strain"]))
             m = min(sa.shape[1], sb.shape[1])
@@ -168,17 +168,31 @@ def validation_table(folder: Path) -> list[dict]:
                          "stress_error_below_yield": stress_err, "stress_error_z": stress_z,
                          "stress_below_yield": s_verdict,
                          "passes": bool(f_verdict == s_verdict == "passes"),
-                         "claim_3_fast": [rf["paired"]["mean"], rf["paired"]["sem"]],
-                         "claim_3_default": [rr["paired"]["mean"], rr["paired"]["sem"]],
+                         "claim_3_to_strain": claim_end, "claim_3_fast": claim[0],
+                         "claim_3_default": claim[1],
                          "wall_s": [rf["wall_s"], rr["wall_s"]]})
     return rows
+
+
+def _censored(result: dict, P: float, end: float) -> np.ndarray:
+    """Fracture strains of ``P``'s members, one unfractured by ``end`` counted at it."""
+    eps = np.asarray(result["per_P"][f"{P:g}"]["fracture_strain"], float)
+    return np.minimum(np.nan_to_num(eps, nan=np.inf), end)
+
+
+def _paired_at(result: dict, end: float) -> list[float]:
+    """Claim 3's paired difference eps_b(0.8) - eps_b(1), mean and standard error, with
+    every fracture strain censored at ``end`` (a lower bound where members outlast it)."""
+    d = _censored(result, 0.8, end) - _censored(result, 1.0, end)
+    return [float(d.mean()), float(d.std(ddof=1) / math.sqrt(len(d)))]
 
 
 def validation_markdown(folder: Path) -> str:
     """Markdown of :func:`validation_table`."""
     rows = ["| V (d/tau) | P | eps_b fast / default (to strain) | relative difference, 95% "
             "interval | fracture strain | stress below yield: largest difference / peak "
-            "(standard errors) | stress | claim 3, fast / default | wall fast / default |",
+            "(standard errors) | stress | claim 3 fast / default (to strain) | wall "
+            "fast / default |",
             "|---" * 9 + "|"]
     for r in validation_table(folder):
         rows.append(
@@ -188,7 +202,8 @@ def validation_markdown(folder: Path) -> str:
             f"{r['fracture_strain']} | {100 * r['stress_error_below_yield']:.1f}% "
             f"({r['stress_error_z']:.1f}) | {r['stress_below_yield']} | "
             f"{r['claim_3_fast'][0]:+.3f} +- {r['claim_3_fast'][1]:.3f} / "
-            f"{r['claim_3_default'][0]:+.3f} +- {r['claim_3_default'][1]:.3f} | "
+            f"{r['claim_3_default'][0]:+.3f} +- {r['claim_3_default'][1]:.3f} "
+            f"({r['claim_3_to_strain']:.2f}) | "
             f"{r['wall_s'][0] / 60:.0f} / {r['wall_s'][1] / 60:.0f} min |")
     return "\n".join(rows)
 

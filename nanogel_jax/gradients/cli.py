@@ -10,6 +10,8 @@ iteration: loss, gradient norm, values) and ``fit.png`` (loss and curves).
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from .. import io
@@ -27,6 +29,24 @@ def _pairs(items):
     return out
 
 
+def _read_target(path: str, n_records: int) -> np.ndarray:
+    """The target stress curve of ``--target``: ``.npy`` or text, one finite value per
+    record (``ValueError`` naming the file otherwise)."""
+    if not os.path.isfile(path):
+        raise ValueError(f"--target {path}: no such file")
+    try:
+        target = np.load(path) if path.endswith(".npy") else np.loadtxt(path)
+        target = np.asarray(target, float).reshape(-1)
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"--target {path} cannot be read as a .npy or text file of "
+                         f"numbers ({exc})") from None
+    if target.shape != (n_records,) or not np.all(np.isfinite(target)):
+        raise ValueError(f"--target {path} must hold {n_records} finite stresses (one per "
+                         f"record: --steps / --record-every), got {target.size} values"
+                         + ("" if np.all(np.isfinite(target)) else ", some not finite"))
+    return target
+
+
 def _tune(args) -> int:
     import jax.numpy as jnp
 
@@ -42,6 +62,11 @@ def _tune(args) -> int:
     if (args.target is None) == (not args.truth):
         raise ValueError("give exactly one of --target FILE and --truth NAME=VALUE")
     validate(params)
+    if args.steps % args.record_every:
+        raise ValueError(f"--steps ({args.steps}) must be a multiple of --record-every "
+                         f"({args.record_every})")
+    if args.target is not None:
+        target = _read_target(args.target, args.steps // args.record_every)
     free = model.replace(kinetics=False, loading="free")
     state = init_state(free, args.seed, dtype=jnp.float64 if args.x64 else None)
     if args.relax_steps:
@@ -49,7 +74,6 @@ def _tune(args) -> int:
     state = state.replace(step=state.step * 0, reference=state.positions)
     pull = free.replace(loading="velocity")
     if args.target is not None:
-        target = np.load(args.target) if args.target.endswith(".npy") else np.loadtxt(args.target)
         start = params
     else:
         truth = params.replace(**_pairs(args.truth))

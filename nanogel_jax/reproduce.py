@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from . import io
+from .analysis import statistics
 
 TIMINGS = "timings.json"
 SUMMARY = "summary.json"
@@ -111,8 +112,9 @@ def experiments(quick: bool = False) -> list[Experiment]:
         # on 12x15 every P broke between sigma = 0.54 and 0.60 kappa_bond: a finer grid
         # about that step, with seeds of its own, pooled with `weibull` per P in the report
         Experiment("weibull_fine", "p_b(sigma) at 5 more stresses, 0.51 .. 0.585 "
-                   "kappa_bond, 12x15, 8 seeds", ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8",
-                               "--seed0", "5000", *_many("--stress", WEIBULL_FINE_STRESS))),
+                   "kappa_bond, 12x15, 8 seeds",
+                   ("weibull", *s, *_many("--P", SIGMA_B_P), "--seeds", "8", "--seed0", "5000",
+                    *_many("--stress", WEIBULL_FINE_STRESS))),
         Experiment("rate_sweep", "fracture strain, V = 1e-2 .. 1e-3 d/tau_bond, 8x10, "
                    "4 seeds, fast preset",
                    ("rate-sweep", *r, "--P", "0.8", "--P", "1.0", "--seeds", "4",
@@ -300,15 +302,6 @@ def run_all(out: Path, quick: bool, only: list[str] | None = None, progress: boo
 # --- the report --------------------------------------------------------------------------
 
 
-def _mean_sem(x) -> tuple[float, float, int]:
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return math.nan, math.nan, 0
-    sem = float(np.std(x, ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
-    return float(np.mean(x)), sem, int(x.size)
-
-
 def _fmt(m, e=None, digits=4):
     if m is None or not np.isfinite(m):
         return "n/a"
@@ -329,7 +322,7 @@ def paired_difference(stretch: dict, a: str = "0.8", b: str = "1") -> dict:
     censored_a = ~np.isfinite(ea)
     ok = np.isfinite(eb)
     d = np.where(censored_a, end, ea)[ok] - eb[ok]
-    mean, sem, n = _mean_sem(d)
+    mean, sem, n = statistics.mean_sem(d)
     return {"mean": mean, "sem": sem, "n_pairs": n, "n_left_out": int((~ok).sum()),
             "n_censored_a": int((censored_a & ok).sum()), "end_strain": end,
             "z": mean / sem if sem and np.isfinite(sem) and sem > 0 else math.nan}
@@ -473,7 +466,7 @@ def _rate_maximum(sweeps: list[dict], P: str) -> dict:
     per_V = {V: (np.where(np.isfinite(e), e, end), int((~np.isfinite(e)).sum()))
              for V, e, end in _rate_points(sweeps, P)}
     Vs = sorted(per_V)
-    stats = [_mean_sem(per_V[V][0]) for V in Vs]
+    stats = [statistics.mean_sem(per_V[V][0]) for V in Vs]
     mean = np.array([m for m, _, _ in stats])
     sem = np.array([e if np.isfinite(e) else 0.0 for _, e, _ in stats])
     k = int(np.argmax(mean))
@@ -503,7 +496,7 @@ def _stable_fraction_falls(members: dict) -> dict:
         i = (int(min(np.searchsorted(strain[b], eps_b[b]), P.shape[1] - 1))
              if np.isfinite(eps_b[b]) else P.shape[1] - 1)
         drops.append(P[b, 0] - P[b, i])
-    mean, sem, n = _mean_sem(drops)
+    mean, sem, n = statistics.mean_sem(drops)
     return {"claim": "P(eps) falls during the stretch (P = 0.8)",
             "criterion": "per realisation, P at its fracture strain (or the end) below P "
                          "at the start: mean drop > 3 sem",
@@ -606,10 +599,10 @@ def _tables(results: dict) -> dict:
         st = results.get(name)
         if not st:
             continue
-        t[name] = {P: {"fracture_strain": _mean_sem(e["fracture_strain"]),
+        t[name] = {P: {"fracture_strain": statistics.mean_sem(e["fracture_strain"]),
                        "n": len(e["fracture_strain"]),
-                       "peak_stress": _mean_sem(e["peak_stress"]),
-                       "drag_at_peak": _mean_sem(e["drag_at_peak"])}
+                       "peak_stress": statistics.mean_sem(e["peak_stress"]),
+                       "drag_at_peak": statistics.mean_sem(e["drag_at_peak"])}
                    for P, e in st["per_P"].items()}
         t[f"{name}_info"] = {"speed": st["speed"], "paired": st.get("paired", False),
                              "speed_label": st.get("unit_labels", {}).get("speed", "d/tau"),
@@ -631,7 +624,7 @@ def _tables(results: dict) -> dict:
     if sweeps:
         t["rate_sweep_units"] = sweeps[0].get("unit_labels", {}).get("speed", "d/tau")
         t["rate_sweep"] = {
-            P: {f"{V:g}": {**dict(zip(("mean", "sem", "n_fractured"), _mean_sem(e))),
+            P: {f"{V:g}": {**dict(zip(("mean", "sem", "n_fractured"), statistics.mean_sem(e))),
                            "n": len(e), "end_strain": end}
                 for V, e, end in _rate_points(sweeps, P)}
             for P in sweeps[0]["per_P"]}
@@ -647,7 +640,7 @@ def _tables(results: dict) -> dict:
             if n.startswith("sensitivity_")}
     if sens:
         t["sensitivity"] = {
-            n: {P: _mean_sem(e["fracture_strain"]) + (float(np.mean(e["peak_stress"])),)
+            n: {P: statistics.mean_sem(e["fracture_strain"]) + (float(np.mean(e["peak_stress"])),)
                 for P, e in r["per_P"].items()} | {"paired_difference": paired_difference(r)}
             for n, r in sens.items()}
     glsm = {n: r for n, r in results.items() if n.startswith("glsm_")}

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import checkpoint, io, units
+from ..analysis import statistics
 from ..model import init_state, make_model, stack_states
 from ..params import Params, validate
 from ..scenes.prepare import prepare
@@ -155,13 +155,8 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
     return result
 
 
-def _mean_sem(x):
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return float("nan"), float("nan")
-    return float(x.mean()), (float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1
-                             else float("nan"))
+def _mean_sem(x) -> tuple[float, float]:
+    return statistics.mean_sem(x)[:2]
 
 
 def summarise_pull(exp: PairedPull, records: dict, wall_s: float) -> dict:
@@ -209,12 +204,7 @@ def summarise_pull(exp: PairedPull, records: dict, wall_s: float) -> dict:
         a, b = exp.P[0], exp.P[1]
         d = eps_censored[a] - eps_censored[b]
         out["paired"] = {"P": [a, b], "difference_censored": d.tolist(),
-                         "mean": float(d.mean()),
-                         "sem": float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else
-                         float("nan"),
-                         "positive": int((d > 0).sum()), "n": int(d.size)}
-        out["paired"]["z"] = out["paired"]["mean"] / out["paired"]["sem"] if \
-            out["paired"]["sem"] > 0 else float("nan")
+                         **statistics.paired(eps_censored[a], eps_censored[b])}
     return out
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import io
+from ..analysis import statistics
 
 PLANS = ("headline", "validation")
 
@@ -183,8 +184,8 @@ def _censored(result: dict, P: float, end: float) -> np.ndarray:
 def _paired_at(result: dict, end: float) -> list[float]:
     """Claim 3's paired difference eps_b(0.8) - eps_b(1), mean and standard error, with
     every fracture strain censored at ``end`` (a lower bound where members outlast it)."""
-    d = _censored(result, 0.8, end) - _censored(result, 1.0, end)
-    return [float(d.mean()), float(d.std(ddof=1) / math.sqrt(len(d)))]
+    d = statistics.paired(_censored(result, 0.8, end), _censored(result, 1.0, end))
+    return [d["mean"], d["sem"]]
 
 
 def validation_markdown(folder: Path) -> str:
@@ -259,8 +260,8 @@ def stretch_claims(result: dict, records: dict) -> dict:
                                 "max_labile": int(np.asarray(records["n_labile"])[b].max())}
     pk = stress.max(axis=1)
     ratio = pk[a] / pk[b]
-    out["peak_ratio"] = {"mean": float(ratio.mean()),
-                         "sem": float(ratio.std(ddof=1) / math.sqrt(n))}
+    out["peak_ratio"] = dict(zip(("mean", "sem"), statistics.mean_sem(ratio)[:2],
+                                 strict=True))
     out["drag_share"] = {P: v["drag_at_peak_mean"] / v["peak_stress_mean_sem"][0]
                          for P, v in result["per_P"].items()}
     return out

@@ -39,6 +39,7 @@ import numpy as np
 
 from typing import TYPE_CHECKING
 
+from ..analysis import statistics
 from ..units import stress_from_model
 
 if TYPE_CHECKING:  # the configuration is read by the command line before jax-md is needed
@@ -210,9 +211,7 @@ def summarise(records) -> dict:
         out[key.removesuffix("_mean") + "_std"] = std
     out["fracture_strain"] = eps_b
     out["n_fractured"] = n
-    out["fracture_strain_mean"] = float(np.mean(eps_b[ok])) if n else float("nan")
-    out["fracture_strain_sem"] = (float(np.std(eps_b[ok], ddof=1) / math.sqrt(n)) if n > 1
-                                  else float("nan"))
+    out["fracture_strain_mean"], out["fracture_strain_sem"], _ = statistics.mean_sem(eps_b)
     peak = np.asarray(records["stress"], float).max(axis=1)
     out["peak_stress"] = peak
     i_peak = np.asarray(records["stress"], float).argmax(axis=1)

@@ -209,11 +209,17 @@ SWEEP = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40000", "--check
          "--stress", "0.06", "--no-progress"]
 
 
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def interrupt(sig: int, out: Path) -> dict:
     """Start a sweep, signal it after its first part, classify its ending."""
+    # a command started in the background of a shell inherits SIGINT ignored (and Python
+    # then keeps it ignored): give the sweep the disposition of a terminal's foreground job
     proc = subprocess.Popen([sys.executable, "-m", "nanogel_jax", *SWEEP, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT)
+                            cwd=ROOT, preexec_fn=_default_sigint)
     deadline = time.time() + 600
     while not list((out / "parts").glob("*.npz")) and time.time() < deadline:
         if proc.poll() is not None:

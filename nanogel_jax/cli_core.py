@@ -33,7 +33,9 @@ _PARAM_HELP = {
 }
 
 
-def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -> None:
+def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
+                      sweep_defaults: dict[str, str] | None = None,
+                      preset: bool = False) -> None:
     """Sample, model switches and every ``Params`` field as options (defaults shown).
 
     Fields named in ``sweep`` accept several values (``--P 0.8 --P 1.0``).
@@ -73,10 +75,21 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = ()) -
         g.add_argument(
             f"--{f.name}", type=float, action="append" if multi else "store",
             default=None if unset else getattr(defaults, f.name),
-            help=_PARAM_HELP[f.name] + (f" (repeatable; default {getattr(defaults, f.name)})"
-                                        if multi else f" (default {defaults.dt:g}; "
-                                        "0.04 with --preset fast)" if f.name == "dt" else ""),
+            help=_PARAM_HELP[f.name] + _default_text(f.name, multi, sweep_defaults or {},
+                                                     preset),
         )
+
+
+def _default_text(name: str, multi: bool, sweep_defaults: dict[str, str],
+                  preset: bool) -> str:
+    """The default a parameter option's help states: a swept one's list (the command's
+    ``sweep_defaults``, else the Params default), ``--dt`` the integrator's (and the fast
+    preset's where the command has one)."""
+    if multi:
+        return f" (repeatable; default {sweep_defaults.get(name, getattr(Params(), name))})"
+    if name == "dt":
+        return f" (default {Params().dt:g}" + ("; 0.04 with --preset fast)" if preset else ")")
+    return ""
 
 
 def model_and_params(args, loading: str = "free", **overrides):

@@ -15,9 +15,16 @@ SWEEP = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40000", "--check
          "--stress", "0.06", "--stress", "0.07", "--no-progress"]
 
 
+def _default_sigint():
+    # a test run started in the background of a shell inherits SIGINT ignored: give the
+    # sweep the disposition of a terminal's foreground job, as a user's Ctrl-C meets it
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(out):
     return subprocess.Popen([sys.executable, "-m", "nanogel_jax", *SWEEP, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
 
 
 def _numbers(out):

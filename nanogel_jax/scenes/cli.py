@@ -419,8 +419,9 @@ def _units_option(p: argparse.ArgumentParser) -> None:
                    "units (docs/model.md, Units)")
 
 
-def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int) -> None:
-    add_model_options(p, sweep=sweep)
+def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int,
+            sweep_defaults: dict[str, str] | None = None, preset: bool = False) -> None:
+    add_model_options(p, sweep=sweep, sweep_defaults=sweep_defaults, preset=preset)
     g = p.add_argument_group("realisations and run folder")
     g.add_argument("--seeds", type=int, default=seeds,
                    help="independent realisations per point (own preparation and notch)")
@@ -466,7 +467,7 @@ def register(sub) -> None:
     p = sub.add_parser("stretch", formatter_class=Formatter,
                        help="constant-velocity stretch: stress-strain, fracture strain, "
                        "P(eps), s(eps)")
-    _common(p, sweep=("P",), seeds=8)
+    _common(p, sweep=("P",), seeds=8, preset=True)
     _units_option(p)
     _stretch_options(p)
     p.add_argument("--paired", action="store_true",
@@ -478,7 +479,8 @@ def register(sub) -> None:
                              ("weibull", _weibull, "p_b(sigma), Weibull fits, sigma_b(P)")):
         p = sub.add_parser(name, formatter_class=Formatter,
                            help=f"constant stress over a horizon: {what}")
-        _common(p, sweep=("P", "stress"), seeds=8)
+        _common(p, sweep=("P", "stress"), seeds=8,
+                sweep_defaults={"stress": f"{list(DEFAULT_STRESSES)}, see the description"})
         _units_option(p)
         g = p.add_argument_group("constant stress")
         g.add_argument("--horizon", type=int, default=d.horizon,
@@ -492,7 +494,9 @@ def register(sub) -> None:
 
     p = sub.add_parser("rate-sweep", formatter_class=Formatter,
                        help="fracture strain versus pulling speed for several P")
-    _common(p, sweep=("P", "speed"), seeds=4)
+    _common(p, sweep=("P", "speed"), seeds=4, preset=True,
+            sweep_defaults={"P": "[0.8, 1.0]",
+                            "speed": f"{list(DEFAULT_RATES)}, see the description"})
     _units_option(p)
     _stretch_options(p)
     p.set_defaults(func=_rate_sweep)

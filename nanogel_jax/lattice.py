@@ -37,6 +37,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 SQRT3 = math.sqrt(3.0)
+# The unit of pulling speeds: d = 2 Delta, the diameter of a gel unit (speeds in d/tau).
+UNIT_DIAMETER = 2.0
 N_LOCAL = 7
 N_PERIM = 6
 INTRA_PER_UNIT = 12

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import candidates, draws, integrators, kinetics, memory, potentials
 from . import chemistry as chemistry_lib
-from .lattice import Topology, build_topology, initial_bonds
+from .lattice import UNIT_DIAMETER, Topology, build_topology, initial_bonds
 from .params import Params
 from .state import NONFINITE_POSITIONS, BondTable, NetworkState
 
@@ -149,7 +149,7 @@ class Model:
         force[right, 0] = t.height0 / right.sum()
         force[left, 0] = -t.height0 / left.sum()
         velocity = np.zeros(t.positions0.shape)
-        velocity[left, 0] = -2.0  # Delta/tau per unit of V (V in d/tau, d = 2 Delta)
+        velocity[left, 0] = -UNIT_DIAMETER  # Delta/tau per unit of V (V in d/tau)
         clamped = np.nonzero(left | right)  # (unit, node) indices of the clamped nodes
         return force, velocity[clamped], clamped
 

@@ -88,8 +88,10 @@ class Stretch:
                              "only by that much further pull before the end")
 
     def steps_per_strain(self, model: Model, speed: float, dt: float) -> float:
-        r"""Steps per unit strain: :math:`L_0 / (2 V \Delta t)`."""
-        return model.topology.length0 / (2.0 * speed * dt)
+        r"""Steps per unit strain: :math:`L_0 / (d V \Delta t)`, :math:`d = 2\Delta`."""
+        from ..lattice import UNIT_DIAMETER
+
+        return model.topology.length0 / (UNIT_DIAMETER * speed * dt)
 
     def record_every(self, model: Model, speed: float, dt: float) -> int:
         return max(1, round(self.record_strain * self.steps_per_strain(model, speed, dt)))

@@ -209,17 +209,18 @@ SWEEP = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40000", "--check
          "--stress", "0.06", "--no-progress"]
 
 
-def _default_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+# A command started in the background of a shell inherits SIGINT ignored (and Python then
+# keeps it ignored): the sweep is started with Ctrl-C's handler, as a terminal's foreground
+# job has it (set in the child itself: no preexec_fn in a process running JAX's threads).
+FOREGROUND = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler);"
+              " runpy.run_module('nanogel_jax', run_name='__main__', alter_sys=True)")
 
 
 def interrupt(sig: int, out: Path) -> dict:
     """Start a sweep, signal it after its first part, classify its ending."""
-    # a command started in the background of a shell inherits SIGINT ignored (and Python
-    # then keeps it ignored): give the sweep the disposition of a terminal's foreground job
-    proc = subprocess.Popen([sys.executable, "-m", "nanogel_jax", *SWEEP, "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-c", FOREGROUND, *SWEEP, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT, preexec_fn=_default_sigint)
+                            cwd=ROOT)
     deadline = time.time() + 600
     while not list((out / "parts").glob("*.npz")) and time.time() < deadline:
         if proc.poll() is not None:

@@ -15,16 +15,16 @@ SWEEP = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40000", "--check
          "--stress", "0.06", "--stress", "0.07", "--no-progress"]
 
 
-def _default_sigint():
-    # a test run started in the background of a shell inherits SIGINT ignored: give the
-    # sweep the disposition of a terminal's foreground job, as a user's Ctrl-C meets it
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+# A test run started in the background of a shell inherits SIGINT ignored (and Python then
+# keeps it ignored): the sweep is started with Ctrl-C's handler, as a terminal's foreground
+# job has it (set in the child itself: no preexec_fn in a process running JAX's threads).
+FOREGROUND = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler);"
+              " runpy.run_module('nanogel_jax', run_name='__main__', alter_sys=True)")
 
 
 def _start(out):
-    return subprocess.Popen([sys.executable, "-m", "nanogel_jax", *SWEEP, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_default_sigint)
+    return subprocess.Popen([sys.executable, "-c", FOREGROUND, *SWEEP, "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def _numbers(out):

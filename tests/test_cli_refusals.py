@@ -166,6 +166,17 @@ def test_tune_target_that_is_no_curve_is_refused(tmp_path, capsys, content, word
     assert not out.exists()
 
 
+def test_trajectory_without_ase_is_refused_before_the_run_folder(tmp_path, capsys,
+                                                                 monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ase", None)  # import ase raises ImportError
+    out = tmp_path / "run"
+    assert main([*SCENES["stretch"], "--trajectory", "--out", str(out)]) == 2
+    _one_error_line(capsys, "--trajectory", "ASE", "nanogel_jax[files]")
+    assert not out.exists()
+
+
 def test_defaults_and_the_largest_stable_dt_pass():
     parse = build_parser().parse_args
     for argv in (SCENES["stretch"], [*SCENES["stretch"], "--dt", "0.2"],

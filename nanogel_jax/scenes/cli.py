@@ -132,6 +132,12 @@ def _stretch(args) -> int:
     _check_params(params, P=Ps)
     if not params.speed > 0:
         raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
+    if args.trajectory:
+        try:
+            import ase  # noqa: F401
+        except ImportError:
+            raise ValueError("--trajectory writes extended XYZ with ASE, which is not "
+                             "installed: pip install 'nanogel_jax[files]'") from None
     speed = params.speed  # in the reading of --units
     params = params.replace(speed=units.speed_to_model(speed, args.units, params))
     label = units.labels(args.units)
@@ -154,6 +160,9 @@ def _stretch(args) -> int:
             _, rec, snaps = run_stretch(model, state, p, config, progress=bar)
             _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
                                seeds[0])
+            if args.trajectory:
+                _stretch_trajectory(rec, snaps, before, folder / f"trajectory_P{P:g}.extxyz",
+                                    seeds[0])
             return rec
 
         arrays, resumed = io.sweep_part(folder, f"P{P:g}", compute)
@@ -219,6 +228,16 @@ def _stretch_snapshots(model, rec, snaps, before, path, seed):
         f"near the stress peak, strain {strain[during[0] - 1]:.3f}",
         f"end, strain {strain[after[0] - 1]:.3f}"])
     plots.save(fig, path)
+
+
+def _stretch_trajectory(rec, snaps, before, path, seed):
+    """Member 0 before the pull and at every chunk end, as extended XYZ frames."""
+    from ..trajectory import write_extxyz
+
+    strain = rec["strain"][0]
+    write_extxyz(path, [before] + [s for _, s in snaps],
+                 [{"strain": 0.0, "seed": seed}] + [{"strain": strain[n - 1], "seed": seed}
+                                                    for n, _ in snaps])
 
 
 def _jsonable_summary(s: dict) -> dict:
@@ -472,6 +491,10 @@ def register(sub) -> None:
     _stretch_options(p)
     p.add_argument("--paired", action="store_true",
                    help="the same seeds for every P (paired comparison over realisations)")
+    p.add_argument("--trajectory", action="store_true",
+                   help="also write the first realisation of every P, before the pull and "
+                   "at every chunk end, as extended XYZ (trajectory_P<P>.extxyz; opens in "
+                   "OVITO and ASE; needs ase: pip install 'nanogel_jax[files]')")
     p.set_defaults(func=_stretch, speed=DEFAULT_SPEED)
 
     d = Creep()

@@ -18,6 +18,8 @@ silently.
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -48,6 +50,16 @@ def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
         disable_cell_list=True,
         format=partition.Dense,
     )
+
+
+def allocate_unit_neighbours(neighbor_fn, centres, extra_capacity: int = 0):
+    """``neighbor_fn.allocate(centres)`` without the FutureWarning jax-md's allocation
+    raises under float64 (it scatters int64 indices into its int32 index buffer; the
+    indices of a sample fit int32, so nothing is lost)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="scatter inputs have incompatible types",
+                                category=FutureWarning)
+        return neighbor_fn.allocate(centres, extra_capacity=extra_capacity)
 
 
 def _stable_order(key, n_keys: int):

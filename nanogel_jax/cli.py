@@ -21,14 +21,42 @@ from pathlib import Path
 
 from .errors import CapacityError
 
-COMMAND_MODULES = (
-    "nanogel_jax.cli_core",
-    "nanogel_jax.glsm.cli",
-    "nanogel_jax.scenes.cli",
-    "nanogel_jax.gradients.cli",
-    "nanogel_jax.reproduce",
-    "nanogel_jax.experiments.readings",
-)
+# Every subcommand: the module that adds its options, and its line in `nanogel --help`
+# (the module's own parser takes that line from here). `nanogel --help` and a mistyped
+# command read this table only, without importing the modules (and JAX).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("nanogel_jax.cli_core",
+             "build, prepare and step a sample; print bond counts; draw it"),
+    "draw": ("nanogel_jax.cli_core", "draw a prepared sample to PNG"),
+    "stretch": ("nanogel_jax.scenes.cli",
+                "constant-velocity stretch: stress-strain, fracture strain, P(eps), s(eps)"),
+    "creep": ("nanogel_jax.scenes.cli",
+              "constant stress over a horizon: p_b(sigma) and fracture times"),
+    "weibull": ("nanogel_jax.scenes.cli",
+                "constant stress over a horizon: p_b(sigma), Weibull fits, sigma_b(P)"),
+    "rate-sweep": ("nanogel_jax.scenes.cli",
+                   "fracture strain versus pulling speed for several P"),
+    "preparation": ("nanogel_jax.reproduce",
+                    "preparation statistics: bonds surviving equilibration, P, s"),
+    "tune": ("nanogel_jax.gradients.cli",
+             "fit spring parameters to a stress-strain curve (optax)"),
+    "reproduce": ("nanogel_jax.reproduce",
+                  "the publication's experiments with the defaults, one run folder each, and "
+                  "a report"),
+    "readings": ("nanogel_jax.experiments.readings",
+                 "the open readings put to the publication's experiments (paired pulls, "
+                 "resumable)"),
+    "glsm-creep": ("nanogel_jax.glsm.cli",
+                   "creep of one gLSM element under constant nodal forces"),
+    "glsm-relax": ("nanogel_jax.glsm.cli",
+                   "stress relaxation of one element after a held strain"),
+    "glsm-hexagon": ("nanogel_jax.glsm.cli", "creep of the hexagonal particle (six elements)"),
+}
+
+
+def command_help(name: str) -> str:
+    """The line of ``name`` in ``nanogel --help``."""
+    return COMMANDS[name][1]
 
 
 class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -52,7 +80,11 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionH
         return super()._format_action(action)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = "all") -> argparse.ArgumentParser:
+    """The ``nanogel`` parser. ``command="all"``: every subcommand with its options;
+    a command's name: that command's module adds its options (and those of the commands
+    it registers with it), the others are listed by name and help only; ``None``: only
+    the list (``nanogel --help``, a mistyped command), importing no module."""
     parser = argparse.ArgumentParser(
         prog="nanogel",
         description="Differentiable simulation of self-healing nanogel networks "
@@ -60,13 +92,18 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=Formatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="command", required=True)
-    for name in COMMAND_MODULES:
+    wanted = (dict.fromkeys(m for m, _ in COMMANDS.values()) if command == "all" else
+              [COMMANDS[command][0]] if command in COMMANDS else [])
+    for name in wanted:
         importlib.import_module(name).register(sub)
-    for command in sub.choices.values():  # read before parsing (nanogel_jax/config.py)
-        command.add_argument("--config", metavar="FILE",
-                             help="options from a TOML or JSON file whose keys are the "
-                             "options (or a run folder's run.json: repeat that run); "
-                             "options on the command line win")
+    for name, (_, text) in COMMANDS.items():
+        if name not in sub.choices:
+            sub.add_parser(name, help=text)
+    for parser_of_command in sub.choices.values():  # read before parsing (config.py)
+        parser_of_command.add_argument(
+            "--config", metavar="FILE", help="options from a TOML or JSON file whose keys "
+            "are the options (or a run folder's run.json: repeat that run); options on the "
+            "command line win")
     return parser
 
 
@@ -113,8 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     tee, returned = _Tee(sys.stdout), False
     try:
         with contextlib.redirect_stdout(tee):
-            parser = build_parser()
             words = list(sys.argv[1:] if argv is None else argv)
+            parser = build_parser(words[0] if words and not words[0].startswith("-") else None)
             if any(w == "--config" or w.startswith("--config=") for w in words):
                 from .config import expand
 

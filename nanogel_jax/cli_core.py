@@ -243,17 +243,16 @@ def vars_for_manifest(args) -> dict:
 
 
 def register(sub) -> None:
-    from .cli import Formatter
+    from .cli import Formatter, command_help
 
-    p = sub.add_parser("demo", help="build, prepare and step a sample; print bond counts; "
-                       "draw it", formatter_class=Formatter)
+    p = sub.add_parser("demo", help=command_help("demo"), formatter_class=Formatter)
     add_model_options(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=1000, help="RK4 steps after preparation")
     p.add_argument("--out", default="runs/demo", help="run folder")
     p.set_defaults(func=_demo)
 
-    p = sub.add_parser("draw", help="draw a prepared sample to PNG", formatter_class=Formatter)
+    p = sub.add_parser("draw", help=command_help("draw"), formatter_class=Formatter)
     add_model_options(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--unprepared", action="store_true", help="draw the initial network")

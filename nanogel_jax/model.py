@@ -137,8 +137,8 @@ class Model:
         cache = self.__dict__.setdefault("_neighbours0", {})
         key = jnp.dtype(dtype).name
         if key not in cache:
-            cache[key] = self.neighbor_fn.allocate(
-                jnp.asarray(self.topology.positions0[:, 0, :], dtype))
+            cache[key] = candidates.allocate_unit_neighbours(
+                self.neighbor_fn, jnp.asarray(self.topology.positions0[:, 0, :], dtype))
         return cache[key]
 
     @functools.cached_property

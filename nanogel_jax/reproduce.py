@@ -845,12 +845,10 @@ def _reproduce(args) -> int:
 
 
 def register(sub) -> None:
-    from .cli import Formatter
+    from .cli import Formatter, command_help
     from .scenes.cli import _common
 
-    p = sub.add_parser("reproduce", formatter_class=Formatter,
-                       help="the publication's experiments with the defaults, one run folder "
-                       "each, and a report")
+    p = sub.add_parser("reproduce", formatter_class=Formatter, help=command_help("reproduce"))
     p.add_argument("--quick", action="store_true",
                    help="the 8x10 variant with fewer realisations (~14 min on 2 cores)")
     p.add_argument("--out", default=None,
@@ -867,6 +865,6 @@ def register(sub) -> None:
                      + "\nquick: " + "; ".join(e.what for e in experiments(True)))
 
     p = sub.add_parser("preparation", formatter_class=Formatter,
-                       help="preparation statistics: bonds surviving equilibration, P, s")
+                       help=command_help("preparation"))
     _common(p, sweep=("P",), seeds=8)
     p.set_defaults(func=preparation_stats)

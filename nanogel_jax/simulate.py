@@ -202,7 +202,7 @@ def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
     if error & NEIGHBOUR_OVERFLOW:
         centres = state.positions.reshape((-1,) + state.positions.shape[-3:])[0, :, 0, :]
         extra = max(4, neighbours.idx.shape[-1] // 2)
-        fresh = model.neighbor_fn.allocate(centres, extra_capacity=extra)
+        fresh = candidates.allocate_unit_neighbours(model.neighbor_fn, centres, extra)
         neighbours = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, batch + x.shape), fresh)
     return state.replace(bonds=bonds, neighbours=neighbours)
 

@@ -22,3 +22,30 @@ def test_no_command_help_shows_a_none_default():
     for name, parser in _commands().items():
         if parser.formatter_class.__module__ == "nanogel_jax.cli":
             assert "(default: None)" not in parser.format_help(), name
+
+
+def test_every_command_is_listed_once_with_the_help_of_its_own_parser():
+    """`nanogel --help` lists every command from the table, and each module's parser shows
+    the same line (the table is its one home)."""
+    from nanogel_jax.cli import COMMANDS, command_help
+
+    full = next(a for a in build_parser()._actions if isinstance(a.choices, dict))
+    assert list(full.choices) and set(full.choices) == set(COMMANDS)
+    lines = {c.dest: c.help for c in full._choices_actions}
+    assert all(lines[name] == command_help(name) for name in COMMANDS)
+
+
+def test_top_level_help_and_a_mistyped_command_import_no_jax():
+    """`nanogel --help` and `nanogel stretchh` answer from the command table alone."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom nanogel_jax.cli import main\n"
+            "for argv in (['--help'], ['stretchh'], []):\n"
+            "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
+            "print(sorted(m for m in sys.modules if m == 'jax' or m.startswith('jax.')))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip().splitlines()[-1] == "[]", run.stdout[-500:]
+    assert "invalid choice: 'stretchh'" in run.stderr and "glsm-hexagon" in run.stdout

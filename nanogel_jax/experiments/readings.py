@@ -314,15 +314,13 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
 
 def register(subparsers) -> None:
     """``nanogel readings run PLAN`` / ``nanogel readings report``."""
-    from ..cli import Formatter
+    from ..cli import Formatter, command_help
 
     p = subparsers.add_parser("readings", formatter_class=Formatter,
                               description=__doc__.split("\n\n")[0] + " Plans: validation "
                               "(the fast setting against RK4 at slow pulls) and headline "
                               "(12x15 at V = 1e-3 in each chemistry and units reading); "
-                              "docs/reproduction.md.",
-                              help="the open readings put to the publication's experiments "
-                              "(paired pulls, resumable)")
+                              "docs/reproduction.md.", help=command_help("readings"))
     _add_arguments(p)
     p.set_defaults(func=_run)
 

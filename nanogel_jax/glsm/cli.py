@@ -92,14 +92,15 @@ def register(subparsers) -> None:
     Each sets ``func(args) -> exit code`` as its default.
     """
     from ..cli import Formatter as fmt
+    from ..cli import command_help
     creep = subparsers.add_parser("glsm-creep", formatter_class=fmt,
-                                  help="creep of one gLSM element under constant nodal forces")
+                                  help=command_help("glsm-creep"))
     creep.add_argument("--mode", choices=scenes.MODES, default="shear", help="load mode")
     _common(creep, t_end=300.0, n_records=600)
     creep.set_defaults(func=lambda a: _run_creep(a, "element"), command="glsm-creep")
 
     relax = subparsers.add_parser("glsm-relax", formatter_class=fmt,
-                                  help="stress relaxation of one element after a held strain")
+                                  help=command_help("glsm-relax"))
     relax.add_argument("--mode", choices=scenes.MODES, default="shear", help="strain mode")
     relax.add_argument("--strain", type=float, default=None,
                        help="held strain (default: 0.207 shear, 0.718 bulk = A/A0 - 1)")
@@ -107,7 +108,7 @@ def register(subparsers) -> None:
     relax.set_defaults(func=_run_relax, command="glsm-relax")
 
     hexagon = subparsers.add_parser("glsm-hexagon", formatter_class=fmt,
-                                    help="creep of the hexagonal particle (six elements)")
+                                    help=command_help("glsm-hexagon"))
     hexagon.add_argument("--mode", choices=scenes.MODES, default="shear", help="load mode")
     _common(hexagon, t_end=300.0, n_records=600)
     hexagon.set_defaults(func=lambda a: _run_creep(a, "hexagon"), command="glsm-hexagon")

@@ -112,10 +112,10 @@ def _tune(args) -> int:
 
 
 def register(sub) -> None:
-    from ..cli import Formatter
+    from ..cli import Formatter, command_help
 
-    p = sub.add_parser("tune", help="fit spring parameters to a stress-strain curve (optax)",
-                       description=__doc__, formatter_class=Formatter)
+    p = sub.add_parser("tune", help=command_help("tune"), description=__doc__,
+                       formatter_class=Formatter)
     add_model_options(p)
     g = p.add_argument_group("fit")
     g.add_argument("--fit", action="append", metavar="NAME",

@@ -480,12 +480,10 @@ def _stretch_options(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub) -> None:
-    from ..cli import Formatter
+    from ..cli import Formatter, command_help
     from .creep import Creep
 
-    p = sub.add_parser("stretch", formatter_class=Formatter,
-                       help="constant-velocity stretch: stress-strain, fracture strain, "
-                       "P(eps), s(eps)")
+    p = sub.add_parser("stretch", formatter_class=Formatter, help=command_help("stretch"))
     _common(p, sweep=("P",), seeds=8, preset=True)
     _units_option(p)
     _stretch_options(p)
@@ -498,10 +496,8 @@ def register(sub) -> None:
     p.set_defaults(func=_stretch, speed=DEFAULT_SPEED)
 
     d = Creep()
-    for name, func, what in (("creep", _creep, "p_b(sigma) and fracture times"),
-                             ("weibull", _weibull, "p_b(sigma), Weibull fits, sigma_b(P)")):
-        p = sub.add_parser(name, formatter_class=Formatter,
-                           help=f"constant stress over a horizon: {what}")
+    for name, func in (("creep", _creep), ("weibull", _weibull)):
+        p = sub.add_parser(name, formatter_class=Formatter, help=command_help(name))
         _common(p, sweep=("P", "stress"), seeds=8,
                 sweep_defaults={"stress": f"{list(DEFAULT_STRESSES)}, see the description"})
         _units_option(p)
@@ -516,7 +512,7 @@ def register(sub) -> None:
                          "intra)")
 
     p = sub.add_parser("rate-sweep", formatter_class=Formatter,
-                       help="fracture strain versus pulling speed for several P")
+                       help=command_help("rate-sweep"))
     _common(p, sweep=("P", "speed"), seeds=4, preset=True,
             sweep_defaults={"P": "[0.8, 1.0]",
                             "speed": f"{list(DEFAULT_RATES)}, see the description"})

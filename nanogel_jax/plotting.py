@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import io
 import sys
 
 import numpy as np
@@ -15,15 +17,29 @@ class _Figures:
 
     No pyplot state and no backend switch: the figure is saved (PNG through the Agg
     renderer) whatever backend the session uses, headless or inline in Jupyter, and is
-    freed with its last reference.
+    freed with its last reference. It shows itself in Jupyter as a PNG when it is a cell's
+    value, whether or not the session imported pyplot.
     """
 
     @staticmethod
     def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=figsize)
+        fig = _shown_figure()(figsize=figsize)
         return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
+@functools.cache
+def _shown_figure():
+    from matplotlib.figure import Figure
+
+    class ShownFigure(Figure):
+        """A figure that Jupyter displays through its PNG representation."""
+
+        def _repr_png_(self):
+            buffer = io.BytesIO()
+            self.savefig(buffer, format="png", bbox_inches="tight")
+            return buffer.getvalue()
+
+    return ShownFigure
 
 
 def _agg():

@@ -35,17 +35,12 @@ def test_every_command_is_listed_once_with_the_help_of_its_own_parser():
     assert all(lines[name] == command_help(name) for name in COMMANDS)
 
 
-def test_top_level_help_and_a_mistyped_command_import_no_jax():
+def test_top_level_help_and_a_mistyped_command_import_no_jax(fresh_python):
     """`nanogel --help` and `nanogel stretchh` answer from the command table alone."""
-    import subprocess
-    import sys
-
     code = ("import sys\nfrom nanogel_jax.cli import main\n"
             "for argv in (['--help'], ['stretchh'], []):\n"
             "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
             "print(sorted(m for m in sys.modules if m == 'jax' or m.startswith('jax.')))")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
-    assert run.returncode == 0, run.stderr[-2000:]
+    run = fresh_python(code)
     assert run.stdout.strip().splitlines()[-1] == "[]", run.stdout[-500:]
     assert "invalid choice: 'stretchh'" in run.stderr and "glsm-hexagon" in run.stdout

@@ -94,17 +94,11 @@ def test_weibull_without_a_fit_is_annotated_and_draws_every_point():
     assert "binomial standard error" in text
 
 
-def test_scene_figures_show_themselves_in_jupyter_without_pyplot():
+def test_scene_figures_show_themselves_in_jupyter_without_pyplot(fresh_python):
     """A scene figure is a cell's value in a notebook: it carries its own PNG
     representation, so it shows inline even where the session never imported pyplot."""
-    import subprocess
-    import sys
-
     code = ("import sys\nfrom nanogel_jax.scenes import plots\n"
             "fig = plots.sigma_b_figure([0.8, 1.0], [0.55, 0.58], [0.54, 0.57], [0.56, 0.59])\n"
             "png = fig._repr_png_()\n"
             "print(png[:4] == b'\\x89PNG', len(png) > 1000, 'matplotlib.pyplot' in sys.modules)")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
-    assert run.returncode == 0, run.stderr[-2000:]
-    assert run.stdout.split() == ["True", "True", "False"]
+    assert fresh_python(code).stdout.split() == ["True", "True", "False"]

@@ -567,10 +567,12 @@ def write_report(out: Path, quick: bool) -> dict:
     if len(sweeps) > 1:
         from .scenes import plots
 
-        plots.save(plots.rate_figure(_rate_curves(sweeps)), figures / "rate_sweeps.png")
+        plots.save(plots.rate_figure(_rate_curves(sweeps), units=sweeps[0].get("units",
+                                                                               "intra")),
+                   figures / "rate_sweeps.png")
     wb = pooled_weibull(results)
     if wb is not None and "parts" in wb:
-        _pooled_weibull_figures(wb, figures)
+        _pooled_weibull_figures(wb, figures, results[wb["parts"][0]].get("units", "intra"))
     summary = {"variant": "quick" if quick else "full", "versions": io.versions(),
                "experiments": {e.name: {"what": e.what, "finished": e.name in results,
                                         "wall_s": timings.get(e.name, {}).get("wall_s"),
@@ -653,18 +655,20 @@ def _tables(results: dict) -> dict:
     return t
 
 
-def _pooled_weibull_figures(wb: dict, figures: Path) -> None:
+def _pooled_weibull_figures(wb: dict, figures: Path, units: str) -> None:
     """``weibull_pooled.png`` (p_b(sigma) with the fitted law, and the probability plot)
-    and ``sigma_b_pooled.png`` (sigma_b(P): maximum likelihood or a step's bracket, 95%)."""
+    and ``sigma_b_pooled.png`` (sigma_b(P): maximum likelihood or a step's bracket, 95%),
+    stresses labelled in the reading ``units`` of the constant-stress runs."""
     from .scenes import plots
 
     per_P = {float(P): e for P, e in wb["per_P"].items()}
     plots.save(plots.weibull_figure(per_P, title=f"pooled: {' + '.join(wb['parts'])}, "
-                                    f"horizon {wb['horizon_steps']} steps"),
+                                    f"horizon {wb['horizon_steps']} steps", units=units),
                figures / "weibull_pooled.png")
     iv = np.array([sigma_b_interval(e, e["maximum_likelihood"]) for e in per_P.values()])
     if np.isfinite(iv).all():
-        plots.save(plots.sigma_b_figure(list(per_P), *iv.T), figures / "sigma_b_pooled.png")
+        plots.save(plots.sigma_b_figure(list(per_P), *iv.T, units=units),
+                   figures / "sigma_b_pooled.png")
 
 
 def _rate_curves(sweeps: list[dict]) -> dict[float, dict]:

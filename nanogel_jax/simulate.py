@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import candidates, stability
+from . import candidates, memory, stability
 from . import observables as observables_lib
 from .distributed import BATCH_MESH_AXIS
 from .errors import CapacityError, CapacityWarning, NonFiniteError
@@ -287,6 +287,11 @@ def run(
     """
     check_state(model, state)
     validate(params, batch=int(np.shape(state.step)[0]) if np.ndim(state.step) == 1 else None)
+    state_bytes = sum(math.prod(np.shape(x)) * np.dtype(x.dtype).itemsize
+                      for x in jax.tree_util.tree_leaves(state))
+    memory.check_fits(f"a compiled run of this state ({state_bytes / 2**20:.3g} MiB; "
+                      f"{memory.COMPILED_PER_STATE:g} times that while it runs)",
+                      memory.run_bytes(state_bytes))
     n_steps = _check_int("n_steps", n_steps, 1)
     record_every = n_steps if record_every is None else _check_int("record_every", record_every, 1)
     if n_steps % record_every:

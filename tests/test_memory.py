@@ -49,3 +49,16 @@ def test_check_fits():
                                          "has 1 GiB available"):
         memory.check_fits("x", 2 * 2**30, available=2**30)
     assert memory.available_bytes() is None or memory.available_bytes() > 0
+
+
+def test_a_batch_too_large_for_memory_is_refused_before_compiling(monkeypatch):
+    from nanogel_jax import simulate
+
+    model = ng.make_model(2, 3)
+    batch = ng.stack_states([ng.init_state(model, s) for s in range(4)])
+    monkeypatch.setattr(memory, "available_bytes", lambda: 2**16)  # 64 KiB
+    before = simulate.trace_count()
+    with pytest.raises(ValueError, match=r"a compiled run of this state \([\d.]+ MiB; 10.5 "
+                                         r"times that while it runs\) would need about"):
+        ng.run(model, batch, ng.Params(), 10)
+    assert simulate.trace_count() == before

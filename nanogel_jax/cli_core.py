@@ -7,30 +7,15 @@ and turned into a ``Model`` and ``Params`` by :func:`model_and_params`.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import time
+from typing import TYPE_CHECKING
 
 from . import io
-from .params import Params
+from .parameters import DEFAULTS, HELP, NAMES
 
-_PARAM_HELP = {
-    "kappa": "intra-unit spring stiffness (unit of stiffness)",
-    "kappa_inter": "inter-unit bond stiffness",
-    "r_cut": "cut-off r_c of the inter-unit potential (Delta)",
-    "r0": "Bell activation length (Delta)",
-    "U0_labile": "labile barrier (kT)",
-    "U0_stable": "stable barrier (kT)",
-    "kT": "thermal energy (kappa Delta^2)",
-    "mass": "node mass in nu = sqrt(kappa_inter / m)",
-    "reform_labile": "labile reform prefactor (units of nu)",
-    "reform_stable": "stable reform prefactor (units of nu)",
-    "mobility": "mobility mu",
-    "dt": "time step (tau)",
-    "P": "stable fraction assigned at preparation",
-    "stress": "applied tensile stress sigma/kappa_bond (sigma/kappa with --units intra)",
-    "speed": "pulling speed V (d/tau_bond, d = 2 Delta; d/tau with --units intra)",
-}
+if TYPE_CHECKING:  # the options are built from parameters.py, without loading JAX
+    from .params import Params
 
 
 def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
@@ -67,16 +52,14 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
     g.add_argument("--skin", type=float, default=0.2, help="candidate skin beyond r_c (Delta)")
     g.add_argument("--x64", action="store_true", help="run in float64")
     g = p.add_argument_group("parameters")
-    defaults = Params()
-    for f in dataclasses.fields(Params):
-        multi = f.name in sweep
+    for name in NAMES:
+        multi = name in sweep
         # --dt: None stands for the default of the integrator preset (0.01; 0.04 fast)
-        unset = multi or f.name == "dt"
+        unset = multi or name == "dt"
         g.add_argument(
-            f"--{f.name}", type=float, action="append" if multi else "store",
-            default=None if unset else getattr(defaults, f.name),
-            help=_PARAM_HELP[f.name] + _default_text(f.name, multi, sweep_defaults or {},
-                                                     preset),
+            f"--{name}", type=float, action="append" if multi else "store",
+            default=None if unset else DEFAULTS[name],
+            help=HELP[name] + _default_text(name, multi, sweep_defaults or {}, preset),
         )
 
 
@@ -86,9 +69,9 @@ def _default_text(name: str, multi: bool, sweep_defaults: dict[str, str],
     ``sweep_defaults``, else the Params default), ``--dt`` the integrator's (and the fast
     preset's where the command has one)."""
     if multi:
-        return f" (repeatable; default {sweep_defaults.get(name, getattr(Params(), name))})"
+        return f" (repeatable; default {sweep_defaults.get(name, DEFAULTS[name])})"
     if name == "dt":
-        return f" (default {Params().dt:g}" + ("; 0.04 with --preset fast)" if preset else ")")
+        return f" (default {DEFAULTS['dt']:g}" + ("; 0.04 with --preset fast)" if preset else ")")
     return ""
 
 
@@ -109,11 +92,12 @@ def model_and_params(args, loading: str = "free", **overrides):
     from .presets import check_preset
 
     preset = check_preset(getattr(args, "preset", "default"), args.integrator, args.dt)
+    from .params import Params
+
     values = {}
-    for f in dataclasses.fields(Params):
-        v = getattr(args, f.name)
-        values[f.name] = (v[0] if v else getattr(Params(), f.name)) if isinstance(v, list) or \
-            v is None else v
+    for name in NAMES:
+        v = getattr(args, name)
+        values[name] = (v[0] if v else DEFAULTS[name]) if isinstance(v, list) or v is None else v
     if args.dt is None:
         values["dt"] = preset["dt"]
     params = Params(**values)

@@ -36,12 +36,13 @@ speed                  0.0        pulling speed V in :math:`d/\tau`, :math:`d = 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from .parameters import DEFAULTS, RANGES, describe_range
 
 # Length unit Delta = 1, so the LSM constant a = 2 Delta^3 (minimum of U at r = Delta).
 LSM_A = 2.0
@@ -52,24 +53,25 @@ LSM_A = 2.0
 class Params:
     """Every tunable number of the network model (a pytree; all leaves traced).
 
-    See the module docstring for units, defaults and their provenance.
+    See the module docstring for units, defaults and their provenance; defaults and
+    allowed ranges live in ``parameters.py`` (no JAX there: the command line reads it).
     """
 
-    kappa: Any = 1.0
-    kappa_inter: Any = 1.0 / 6.0
-    r_cut: Any = 2.0
-    r0: Any = 0.2
-    U0_labile: Any = 100.0
-    U0_stable: Any = 140.0
-    kT: Any = 2.8e-4
-    mass: Any = 1.0
-    reform_labile: Any = 1.0
-    reform_stable: Any = 0.0
-    mobility: Any = 1.0
-    dt: Any = 0.01
-    P: Any = 0.8
-    stress: Any = 0.0
-    speed: Any = 0.0
+    kappa: Any = DEFAULTS["kappa"]
+    kappa_inter: Any = DEFAULTS["kappa_inter"]
+    r_cut: Any = DEFAULTS["r_cut"]
+    r0: Any = DEFAULTS["r0"]
+    U0_labile: Any = DEFAULTS["U0_labile"]
+    U0_stable: Any = DEFAULTS["U0_stable"]
+    kT: Any = DEFAULTS["kT"]
+    mass: Any = DEFAULTS["mass"]
+    reform_labile: Any = DEFAULTS["reform_labile"]
+    reform_stable: Any = DEFAULTS["reform_stable"]
+    mobility: Any = DEFAULTS["mobility"]
+    dt: Any = DEFAULTS["dt"]
+    P: Any = DEFAULTS["P"]
+    stress: Any = DEFAULTS["stress"]
+    speed: Any = DEFAULTS["speed"]
 
     def replace(self, **changes: Any) -> Params:
         """A copy with ``changes`` applied (unknown names raise ``TypeError``)."""
@@ -93,33 +95,6 @@ class Params:
     def nu_inter(self):
         r"""Attempt frequency :math:`\nu = \sqrt{\kappa_{inter}/m}` (both bond types)."""
         return jnp.sqrt(self.kappa_inter / self.mass)
-
-
-# The allowed range of every field: (lower, upper, lower_inclusive, upper_inclusive)
-# (docs/inputs.md; validate() checks it, describe_range() words it).
-RANGES: dict[str, tuple[float, float, bool, bool]] = {
-    "kappa": (0.0, math.inf, False, False),
-    "kappa_inter": (0.0, math.inf, False, False),
-    "r_cut": (1.0, math.inf, False, False),
-    "r0": (0.0, math.inf, True, False),
-    "U0_labile": (0.0, math.inf, True, False),
-    "U0_stable": (0.0, math.inf, True, False),
-    "kT": (0.0, math.inf, False, False),
-    "mass": (0.0, math.inf, False, False),
-    "reform_labile": (0.0, math.inf, True, False),
-    "reform_stable": (0.0, math.inf, True, False),
-    "mobility": (0.0, math.inf, False, False),
-    "dt": (0.0, math.inf, False, False),
-    "P": (0.0, 1.0, True, True),
-    "stress": (0.0, math.inf, True, False),
-    "speed": (0.0, math.inf, True, False),
-}
-
-
-def describe_range(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
-    left = "[" if lo_in else "("
-    right = "]" if hi_in else ")"
-    return f"{left}{lo:g}, {hi:g}{right}"
 
 
 def validate(params: Params, *, batch: int | None = None) -> Params:

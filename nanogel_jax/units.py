@@ -33,8 +33,6 @@ from __future__ import annotations
 
 import functools
 
-import jax
-
 UNITS = ("intra", "bond")
 
 _LABELS = {
@@ -55,6 +53,8 @@ def validate_units(units: str) -> str:
 
 def bond_ratio(params):
     r""":math:`r = \kappa_{inter}/\kappa`, the factor of the ``"bond"`` reading (> 0)."""
+    import jax  # here, not at import: the command line reads UNITS without loading JAX
+
     r = params.kappa_inter / params.kappa
     if not isinstance(r, jax.core.Tracer) and not r > 0:
         raise ValueError(f"the 'bond' units need kappa_inter / kappa > 0, got {r!r}")

@@ -146,3 +146,15 @@ def test_cli_writes_result_and_plot(tmp_path, command, png):
     assert result["params"]["K"] == 400.0
     assert len(result["t_over_tau_R"]) == 21
     assert (out / png).stat().st_size > 0
+
+
+def test_the_option_table_names_the_integrators_the_dynamics_has():
+    """glsm/options.py (read by the command line without JAX) lists exactly the
+    project's integrators and verlet, and GelParams takes its defaults from it."""
+    import dataclasses
+
+    from nanogel_jax import integrators
+    from nanogel_jax.glsm import options
+
+    assert options.INTEGRATOR_NAMES == (*sorted(integrators.INTEGRATORS), "verlet")
+    assert {f.name: f.default for f in dataclasses.fields(GelParams)} == options.DEFAULTS

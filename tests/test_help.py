@@ -35,10 +35,16 @@ def test_every_command_is_listed_once_with_the_help_of_its_own_parser():
     assert all(lines[name] == command_help(name) for name in COMMANDS)
 
 
-def test_top_level_help_and_a_mistyped_command_import_no_jax(fresh_python):
-    """`nanogel --help` and `nanogel stretchh` answer from the command table alone."""
+def test_help_and_argument_errors_import_no_jax(fresh_python):
+    """`nanogel --help`, a mistyped command, every command's own --help and an argument
+    error of each answer from the command table and the JAX-free option tables
+    (parameters.py, glsm/options.py)."""
+    from nanogel_jax.cli import COMMANDS
+
+    tries = [["--help"], ["stretchh"], []] + [[c, "--help"] for c in COMMANDS] + [
+        [c, "--no-such-option"] for c in COMMANDS]
     code = ("import sys\nfrom nanogel_jax.cli import main\n"
-            "for argv in (['--help'], ['stretchh'], []):\n"
+            f"for argv in {tries!r}:\n"
             "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
             "print(sorted(m for m in sys.modules if m == 'jax' or m.startswith('jax.')))")
     run = fresh_python(code)

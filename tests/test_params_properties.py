@@ -78,3 +78,16 @@ def test_units_convert_there_and_back(quantity, reading, value, kappa_inter):
     r = kappa_inter / p.kappa
     expected = value if reading == "intra" else value * (1 / r if quantity == "time" else r)
     assert model_value == pytest.approx(expected, rel=1e-12)
+
+
+def test_params_take_defaults_and_order_from_the_parameter_table():
+    """parameters.py (read by the command line without JAX) is the one home of the
+    defaults and ranges: Params has exactly its fields, in its order, with its defaults."""
+    import dataclasses
+
+    from nanogel_jax import parameters
+
+    fields = dataclasses.fields(Params)
+    assert tuple(f.name for f in fields) == parameters.NAMES
+    assert {f.name: f.default for f in fields} == parameters.DEFAULTS
+    assert RANGES is parameters.RANGES

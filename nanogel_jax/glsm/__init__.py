@@ -9,22 +9,35 @@ motion, constraints, the ``lax.scan`` driver and its error report),
 relaxation), ``plotting`` and ``cli``.
 """
 
-from .dynamics import GelSimulationError, simulate
-from .energy import DEFAULT_FORM, ENERGY_FORMS, make_forces, total_energy
-from .params import GelParams, validate
-from .scenes import creep, relaxation
-from .state import GelState
+import importlib
 
-__all__ = [
-    "DEFAULT_FORM",
-    "ENERGY_FORMS",
-    "GelParams",
-    "GelSimulationError",
-    "GelState",
-    "creep",
-    "make_forces",
-    "relaxation",
-    "simulate",
-    "total_energy",
-    "validate",
-]
+# name -> module; loaded on first use (PEP 562), so the command line's glsm options are
+# built without importing JAX
+_EXPORTS = {
+    "GelSimulationError": "dynamics", "simulate": "dynamics",
+    "DEFAULT_FORM": "options", "ENERGY_FORMS": "options",
+    "make_forces": "energy", "total_energy": "energy",
+    "GelParams": "params", "validate": "params",
+    "creep": "scenes", "relaxation": "scenes",
+    "GelState": "state",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    else:
+        try:
+            value = importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted([*globals(), *__all__])

@@ -11,10 +11,14 @@ import argparse
 import dataclasses
 
 from ..io import open_run_folder, versions, write_json, write_npz
-from . import plotting, scenes
-from .dynamics import INTEGRATOR_NAMES
-from .energy import DEFAULT_FORM, ENERGY_FORMS
-from .params import GelParams
+from .options import (
+    DEFAULT_FORM,
+    DEFAULT_INTEGRATOR,
+    DEFAULTS,
+    ENERGY_FORMS,
+    INTEGRATOR_NAMES,
+    MODES,
+)
 
 _HELP = {
     "c0": "elastic shear modulus c0",
@@ -31,22 +35,22 @@ _HELP = {
 
 
 def _common(parser: argparse.ArgumentParser, t_end: float, n_records: int) -> None:
-    for field in dataclasses.fields(GelParams):
-        parser.add_argument(
-            f"--{field.name.replace('_', '-')}", dest=field.name, type=float,
-            default=field.default, help=_HELP[field.name],
-        )
+    for name, default in DEFAULTS.items():
+        parser.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float,
+                            default=default, help=_HELP[name])
     parser.add_argument("--energy-form", choices=ENERGY_FORMS, default=DEFAULT_FORM,
                         help="energy density form")
-    parser.add_argument("--integrator", choices=INTEGRATOR_NAMES, default="rk4",
+    parser.add_argument("--integrator", choices=INTEGRATOR_NAMES, default=DEFAULT_INTEGRATOR,
                         help="time integrator")
     parser.add_argument("--t-end", type=float, default=t_end, help="duration in units of tau_R")
     parser.add_argument("--n-records", type=int, default=n_records, help="recorded samples")
     parser.add_argument("--out", required=True, help="run folder (created)")
 
 
-def _params(args) -> GelParams:
-    return GelParams(**{f.name: getattr(args, f.name) for f in dataclasses.fields(GelParams)})
+def _params(args):
+    from .params import GelParams
+
+    return GelParams(**{name: getattr(args, name) for name in DEFAULTS})
 
 
 def _options(args) -> dict:
@@ -56,6 +60,8 @@ def _options(args) -> dict:
 
 
 def _run_creep(args, kind: str) -> int:
+    from . import plotting, scenes
+
     folder = open_run_folder(args.out, args.command, _options(args))
     params = _params(args)
     result = scenes.creep(kind, args.mode, params, t_end=args.t_end, n_records=args.n_records,
@@ -72,6 +78,8 @@ def _run_creep(args, kind: str) -> int:
 
 
 def _run_relax(args) -> int:
+    from . import plotting, scenes
+
     folder = open_run_folder(args.out, args.command, _options(args))
     params = _params(args)
     result = scenes.relaxation(args.mode, params, held_strain=args.strain, t_end=args.t_end,
@@ -95,13 +103,13 @@ def register(subparsers) -> None:
     from ..cli import command_help
     creep = subparsers.add_parser("glsm-creep", formatter_class=fmt,
                                   help=command_help("glsm-creep"))
-    creep.add_argument("--mode", choices=scenes.MODES, default="shear", help="load mode")
+    creep.add_argument("--mode", choices=MODES, default="shear", help="load mode")
     _common(creep, t_end=300.0, n_records=600)
     creep.set_defaults(func=lambda a: _run_creep(a, "element"), command="glsm-creep")
 
     relax = subparsers.add_parser("glsm-relax", formatter_class=fmt,
                                   help=command_help("glsm-relax"))
-    relax.add_argument("--mode", choices=scenes.MODES, default="shear", help="strain mode")
+    relax.add_argument("--mode", choices=MODES, default="shear", help="strain mode")
     relax.add_argument("--strain", type=float, default=None,
                        help="held strain (default: 0.207 shear, 0.718 bulk = A/A0 - 1)")
     _common(relax, t_end=10.0, n_records=500)
@@ -109,6 +117,6 @@ def register(subparsers) -> None:
 
     hexagon = subparsers.add_parser("glsm-hexagon", formatter_class=fmt,
                                     help=command_help("glsm-hexagon"))
-    hexagon.add_argument("--mode", choices=scenes.MODES, default="shear", help="load mode")
+    hexagon.add_argument("--mode", choices=MODES, default="shear", help="load mode")
     _common(hexagon, t_end=300.0, n_records=600)
     hexagon.set_defaults(func=lambda a: _run_creep(a, "hexagon"), command="glsm-hexagon")

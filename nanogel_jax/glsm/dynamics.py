@@ -29,11 +29,9 @@ from .. import integrators
 from . import verlet
 from .energy import DEFAULT_FORM, check_form, make_forces
 from .geometry import ReferenceGeometry, gamma, gather, jacobian
+from .options import DEFAULT_INTEGRATOR, INTEGRATOR_NAMES
 from .params import GelParams, validate
 from .state import GelState
-
-INTEGRATOR_NAMES = (*sorted(integrators.INTEGRATORS), "verlet")
-DEFAULT_INTEGRATOR = "rk4"
 
 # error bitmask carried through the loop: one bit per non-finite quantity, one for J <= 0
 OK = 0

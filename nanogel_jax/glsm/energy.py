@@ -39,10 +39,8 @@ from .geometry import (
     metric_trace,
     scatter,
 )
+from .options import DEFAULT_FORM, ENERGY_FORMS
 from .params import GelParams
-
-ENERGY_FORMS = ("stress_free", "printed")
-DEFAULT_FORM = "stress_free"
 
 
 def check_form(form: str) -> str:

@@ -21,6 +21,8 @@ from numbers import Real
 
 import jax
 
+from .options import DEFAULTS
+
 # name -> (lower bound, lower bound inclusive?, meaning); every bound is open above.
 _RANGES: dict[str, tuple[float, bool, str]] = {
     "c0": (0.0, False, "elastic (rubbery) shear modulus c0"),
@@ -57,16 +59,16 @@ class GelParams:
       dt: integration time step, > 0.
     """
 
-    c0: float = 100.0
-    c0_star: float = 100.0
-    K: float = 400.0
-    tau_R: float = 0.1
-    lambda_perp: float = 1.0
-    rho0: float = 100.0
-    H0: float = 1.0
-    zeta: float = 0.0
-    load: float = 10.0
-    dt: float = 1e-3
+    c0: float = DEFAULTS["c0"]
+    c0_star: float = DEFAULTS["c0_star"]
+    K: float = DEFAULTS["K"]
+    tau_R: float = DEFAULTS["tau_R"]
+    lambda_perp: float = DEFAULTS["lambda_perp"]
+    rho0: float = DEFAULTS["rho0"]
+    H0: float = DEFAULTS["H0"]
+    zeta: float = DEFAULTS["zeta"]
+    load: float = DEFAULTS["load"]
+    dt: float = DEFAULTS["dt"]
 
     def replace(self, **changes) -> GelParams:
         """A copy with ``changes`` applied (no validation; call :func:`validate`)."""

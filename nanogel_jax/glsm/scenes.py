@@ -49,9 +49,9 @@ from .geometry import (
     jacobian,
     reference_geometry,
 )
+from .options import MODES
 from .params import GelParams, validate
 
-MODES = ("shear", "bulk")
 BODIES = ("element", "hexagon")
 #: docs/model.md's held strains for the relaxation test.
 RELAXATION_STRAIN = {"shear": 0.207, "bulk": 0.718}

@@ -33,11 +33,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-
-import jax
-import numpy as np
-
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from ..analysis import statistics
 from ..units import stress_from_model
@@ -146,6 +144,8 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         ``(B, n)`` and ``"fracture_strain"`` to ``(B,)``; snapshots is a list of
         ``(number of records so far, state of the member)``.
     """
+    import jax
+
     from .. import simulate
 
     if model.loading != "velocity":

@@ -14,7 +14,7 @@ needed (``nanogel --help`` answers at once; an interrupt during start-up is a cl
 stop).
 """
 
-import importlib
+from .lazy import attach
 
 __version__ = "0.1.0"
 
@@ -37,19 +37,4 @@ _EXPORTS = {
 __all__ = sorted([*_EXPORTS, "units"])
 
 
-def __getattr__(name):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    else:
-        try:
-            value = importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = attach(__name__, _EXPORTS, globals())

@@ -9,7 +9,7 @@ motion, constraints, the ``lax.scan`` driver and its error report),
 relaxation), ``plotting`` and ``cli``.
 """
 
-import importlib
+from ..lazy import attach
 
 # name -> module; loaded on first use (PEP 562), so the command line's glsm options are
 # built without importing JAX
@@ -25,19 +25,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    else:
-        try:
-            value = importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = attach(__name__, _EXPORTS, globals())

@@ -6,7 +6,7 @@ re-exported here, imported on first use), ``tune`` (optax fits), ``cli``
 (``nanogel tune``).
 """
 
-import importlib
+from ..lazy import attach
 
 _EXPORTS = {"ensemble_sensitivities": "differentiate", "jacobian": "differentiate",
             "value_and_grad": "differentiate", "ESTIMATORS": "estimators",
@@ -15,9 +15,4 @@ _EXPORTS = {"ensemble_sensitivities": "differentiate", "jacobian": "differentiat
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    globals()[name] = value
-    return value
+__getattr__, __dir__ = attach(__name__, _EXPORTS, globals())

@@ -26,23 +26,29 @@ from .state import NetworkState
 FORMAT = 1
 
 
-def _header(model: Model, state: NetworkState) -> dict:
+def _header(model: Model, state: NetworkState, prepared: dict | None) -> dict:
     from . import __version__
 
     t = model.topology
-    return {"format": FORMAT, "nanogel_jax": __version__, "sample": [t.rows, t.cols],
-            "dtype": jnp.dtype(state.positions.dtype).name,
-            "batch": list(np.shape(state.step)),
-            "leaves": len(jax.tree_util.tree_leaves(state))}
+    header = {"format": FORMAT, "nanogel_jax": __version__, "sample": [t.rows, t.cols],
+              "dtype": jnp.dtype(state.positions.dtype).name,
+              "batch": list(np.shape(state.step)),
+              "leaves": len(jax.tree_util.tree_leaves(state))}
+    if prepared is not None:
+        header["prepared"] = prepared
+    return header
 
 
-def state_arrays(model: Model, state: NetworkState) -> dict[str, np.ndarray]:
+def state_arrays(model: Model, state: NetworkState,
+                 prepared: dict | None = None) -> dict[str, np.ndarray]:
     """The arrays of a state file: ``header`` and one ``leaf_<i>`` per array leaf (to be
-    written with other arrays into one file, as the checkpoints of a pull are)."""
+    written with other arrays into one file, as the checkpoints of a pull are).
+    ``prepared``: how the state was prepared (JSON-able; ``nanogel prepare`` records its
+    options and seeds), kept in the header."""
     if not isinstance(state, NetworkState):
         raise TypeError(f"state must be a NetworkState, got {type(state).__name__}")
     leaves = jax.tree_util.tree_leaves(state)
-    return {"header": np.array(json.dumps(_header(model, state))),
+    return {"header": np.array(json.dumps(_header(model, state, prepared))),
             **{f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}}
 
 
@@ -68,16 +74,16 @@ def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"
     return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
-def save_state(path: str | Path, model: Model, state: NetworkState) -> Path:
-    """Write ``state`` of ``model`` to ``path`` (atomically; ``.npz``)."""
-    return io.write_npz(path, **state_arrays(model, state))
+def save_state(path: str | Path, model: Model, state: NetworkState,
+               prepared: dict | None = None) -> Path:
+    """Write ``state`` of ``model`` to ``path`` (atomically; ``.npz``); ``prepared``: an
+    optional record of how it was prepared, kept in the header (:func:`read_header`)."""
+    return io.write_npz(path, **state_arrays(model, state, prepared))
 
 
-def load_state(path: str | Path, model: Model, dtype=None) -> NetworkState:
-    """The state saved in ``path``, for ``model`` (``dtype``: the precision expected,
-    default the current default float). ``ValueError`` naming the difference when the
-    file does not fit."""
-    path = Path(path)
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
     try:
         with np.load(path) as data:
             arrays = {k: data[k] for k in data.files}
@@ -85,4 +91,17 @@ def load_state(path: str | Path, model: Model, dtype=None) -> NetworkState:
         raise ValueError(f"{path} is not a nanogel_jax state file ({exc})") from None
     if "header" not in arrays:
         raise ValueError(f"{path} is not a nanogel_jax state file (no header)")
-    return state_from_arrays(arrays, model, dtype, source=str(path))
+    return arrays
+
+
+def read_header(path: str | Path) -> dict:
+    """The header of the state file ``path`` (format, package version, sample, dtype,
+    batch shape, and the preparation record where one was saved)."""
+    return json.loads(str(_arrays(Path(path))["header"]))
+
+
+def load_state(path: str | Path, model: Model, dtype=None) -> NetworkState:
+    """The state saved in ``path``, for ``model`` (``dtype``: the precision expected,
+    default the current default float). ``ValueError`` naming the difference when the
+    file does not fit."""
+    return state_from_arrays(_arrays(Path(path)), model, dtype, source=str(path))

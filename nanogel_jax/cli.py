@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("nanogel_jax.cli_core",
              "build, prepare and step a sample; print bond counts; draw it"),
     "draw": ("nanogel_jax.cli_core", "draw a prepared sample to PNG"),
+    "prepare": ("nanogel_jax.scenes.samples",
+                "prepare realisations once into a state file the scenes start from (--from)"),
     "stretch": ("nanogel_jax.scenes.cli",
                 "constant-velocity stretch: stress-strain, fracture strain, P(eps), s(eps)"),
     "creep": ("nanogel_jax.scenes.cli",

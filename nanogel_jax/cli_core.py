@@ -208,9 +208,10 @@ def _draw(args) -> int:
 
 # Options a manifest leaves out at these values: a run folder whose manifest lacks them
 # ran with these values (every pair could form a labile bond; the model's units; no
-# trajectory file), so it resumes with them and refuses any other.
+# trajectory file; realisations prepared by the command itself), so it resumes with them
+# and refuses any other.
 IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra", "preset": "default",
-                    "trajectory": False}
+                    "trajectory": False, "from_file": None}
 
 
 def vars_for_manifest(args) -> dict:

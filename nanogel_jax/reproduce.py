@@ -180,7 +180,8 @@ def preparation_stats(args) -> int:
     from .cli_core import model_and_params, vars_for_manifest
     from .model import init_state, stack_states
     from .observables import get as observable
-    from .scenes.cli import _check_params, _check_seeds, _notch
+    from .scenes.cli import _check_params
+    from .scenes.samples import check_seeds, notch_option
     from . import simulate
     from .scenes.prepare import (default_equilibration_steps, default_notch,
                                  finish_preparation, unloaded)
@@ -188,7 +189,7 @@ def preparation_stats(args) -> int:
 
     model, params = model_and_params(args)
     Ps = list(args.P) if args.P else [params.P]
-    seeds = [args.seed0 + o for o in _check_seeds(args)]
+    seeds = [args.seed0 + o for o in check_seeds(args)]
     _check_params(params, P=Ps)
     folder = io.open_run_folder(args.out or "runs/preparation", "preparation",
                                 vars_for_manifest(args), resume=args.resume,
@@ -200,7 +201,7 @@ def preparation_stats(args) -> int:
     # bond is labile until the types are drawn), so it runs once for all P.
     n_eq = (default_equilibration_steps(model) if args.n_equilibrate is None
             else args.n_equilibrate)
-    notch = default_notch(model) if _notch(args) is None else _notch(args)
+    notch = default_notch(model) if notch_option(args) is None else notch_option(args)
     free = unloaded(model)
     equilibrated = simulate.run(free, initial, params, n_eq)[0] if n_eq else initial
     per_P = {}
@@ -870,5 +871,5 @@ def register(sub) -> None:
 
     p = sub.add_parser("preparation", formatter_class=Formatter,
                        help=command_help("preparation"))
-    _common(p, sweep=("P",), seeds=8)
+    _common(p, sweep=("P",), seeds=8, start_from=False)
     p.set_defaults(func=preparation_stats)

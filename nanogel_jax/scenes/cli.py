@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import add_model_options, model_and_params, vars_for_manifest
+from .samples import Samples, from_option, identical_groups, independence_note
 
 # Defaults are stated in the reading of --units, by default "bond" (docs/model.md, Units:
 # V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond = kappa/6).
@@ -34,19 +35,6 @@ DEFAULT_SPEED = 1e-3
 DEFAULT_STRESSES = (0.30, 0.36, 0.42, 0.48, 0.54, 0.60, 0.66, 0.72, 0.78, 0.84)
 # Speeds of `nanogel rate-sweep`: the publication's range, 1e-4 .. 1e-2 d/tau_bond.
 DEFAULT_RATES = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
-
-
-def _check_seeds(args) -> list[int]:
-    """Check the realisation options (--seeds, --seed0, --n-equilibrate); the seed
-    offsets ``0 .. seeds - 1``."""
-    if args.seeds < 1:
-        raise ValueError(f"--seeds must be >= 1 (realisations per point), got {args.seeds}")
-    if args.seed0 < 0:
-        raise ValueError(f"--seed0 must be >= 0, got {args.seed0}")
-    if args.n_equilibrate is not None and args.n_equilibrate < 0:
-        raise ValueError(f"--n-equilibrate must be >= 0 (0: no equilibration), got "
-                         f"{args.n_equilibrate}")
-    return list(range(args.seeds))
 
 
 def _values(v, default):
@@ -76,25 +64,24 @@ def _units_record(args, params) -> dict:
     return record
 
 
-def _notch(args):
-    return {"auto": None, "on": True, "off": False}[args.notch]
+class _Notes:
+    """Notes on a sweep's points whose realisations are not independent samples."""
 
+    def __init__(self):
+        self.by_point: dict[str, str] = {}
 
-def _prepared_batch(model, params, seeds, args):
-    """Independent realisations ``seeds`` prepared with ``params`` (P may be per member)."""
-    from ..model import init_state, stack_states
-    from ..presets import PRESETS, preparation_model
-    from ..scenes.prepare import prepare
+    def add(self, point: str, arrays, seeds) -> None:
+        if "prepared_as" in arrays:  # parts of older runs lack it
+            note = independence_note(arrays["prepared_as"], seeds)
+            if note:
+                self.by_point[point] = note
 
-    state = stack_states([init_state(model, s) for s in seeds])
-    if getattr(args, "preset", "default") != "default":
-        # every preset prepares with the default integrator (nanogel_jax/presets.py)
-        model = preparation_model(model)
-        params = params.replace(dt=PRESETS["default"]["dt"])
-    # prepare() equilibrates on the model's own cached unloaded twin: one compile for
-    # every point of a sweep
-    return prepare(model, state, params, n_equilibrate=args.n_equilibrate,
-                   notch=_notch(args))
+    def record(self) -> dict:
+        return {"not_independent": self.by_point} if self.by_point else {}
+
+    def show(self) -> None:
+        for point, note in self.by_point.items():
+            print(f"note ({point}): {note}")
 
 
 def _progress_bar(args, total, desc):
@@ -128,7 +115,7 @@ def _stretch(args) -> int:
 
     model, params = model_and_params(args, loading="velocity")
     Ps = _values(args.P, [params.P])
-    offsets = _check_seeds(args)
+    samples = Samples(args, model, Ps)
     _check_params(params, P=Ps)
     if not params.speed > 0:
         raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
@@ -146,18 +133,19 @@ def _stretch(args) -> int:
                                 resume=args.resume, overwrite=args.overwrite)
     total = len(Ps) * config.max_steps(model, float(params.speed), float(params.dt))
     bar = _progress_bar(args, total, "stretch")
-    summaries, seeds_of = {}, {}
+    summaries, seeds_of, notes = {}, {}, _Notes()
     for k, P in enumerate(Ps):
         # --paired: every P prepares the same realisations (same bonds and notch; the
         # stable/labile draw is shared too), so P values compare pair by pair.
-        seeds = [args.seed0 + (0 if args.paired else k * args.seeds) + o for o in offsets]
+        seeds = samples.seeds(0 if args.paired else k)
         seeds_of[P] = seeds
         p = params.replace(P=P)
 
         def compute(p=p, seeds=seeds, P=P):
-            state = _prepared_batch(model, p, seeds, args)
+            state = samples.batch(model, p, seeds)
             before = _member(state, 0)
             _, rec, snaps = run_stretch(model, state, p, config, progress=bar)
+            rec["prepared_as"] = identical_groups(state)
             _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
                                seeds[0])
             if args.trajectory:
@@ -169,6 +157,7 @@ def _stretch(args) -> int:
         if resumed and bar:
             bar.update(config.max_steps(model, float(params.speed), float(params.dt)))
         summaries[P] = summary_in_units(summarise(arrays), args.units, params)
+        notes.add(f"P = {P:g}", arrays, seeds)
     if bar:
         bar.close()
     warned = {P: pull_warnings(s) for P, s in summaries.items()}
@@ -189,6 +178,7 @@ def _stretch(args) -> int:
             model, float(params.speed), float(params.dt)),
         "per_P": {f"{P:g}": _jsonable_summary(s) for P, s in summaries.items()},
         "warnings": {f"{P:g}": w for P, w in warned.items() if w},
+        **notes.record(),
     }
     io.write_json(folder / io.RESULT, result)
     io.write_npz(folder / "result.npz", **{f"P{P:g}_{k}": v for P, s in summaries.items()
@@ -205,6 +195,7 @@ def _stretch(args) -> int:
     for P, found in result["warnings"].items():
         for w in found:
             print(f"warning (P = {P}): {w}")
+    notes.show()
     print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
     return 0
 
@@ -266,7 +257,7 @@ def _constant_stress(args, fit: bool) -> int:
     model_sigmas = [units.stress_to_model(s, args.units, params) for s in sigmas]
     params = params.replace(stress=units.stress_to_model(params.stress, args.units, params))
     label = units.labels(args.units)
-    offsets = _check_seeds(args)
+    samples = Samples(args, model, Ps)
     _check_params(params, P=Ps, stress=model_sigmas)
     if any(s <= 0 for s in sigmas):
         raise ValueError(f"--stress values must be > 0, got {sigmas}")
@@ -275,21 +266,23 @@ def _constant_stress(args, fit: bool) -> int:
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)
     bar = _progress_bar(args, len(Ps) * len(sigmas) * config.horizon, args.command)
-    per_P, seeds_of = {}, {}
+    per_P, seeds_of, notes = {}, {}, _Notes()
     for k, P in enumerate(Ps):
         broke, times = [], []
         for i, (sigma, sigma_model) in enumerate(zip(sigmas, model_sigmas)):
-            seeds = [args.seed0 + (k * len(sigmas) + i) * args.seeds + o for o in offsets]
+            seeds = samples.seeds(k * len(sigmas) + i)
             seeds_of[f"{P:g}/{sigma:g}"] = seeds
             p = params.replace(P=P, stress=sigma_model)
 
             def compute(p=p, seeds=seeds):
-                state = _prepared_batch(model, p, seeds, args)
-                return run_creep(model, state, p, config, progress=bar)
+                state = samples.batch(model, p, seeds)
+                return {**run_creep(model, state, p, config, progress=bar),
+                        "prepared_as": identical_groups(state)}
 
             arrays, resumed = io.sweep_part(folder, f"P{P:g}_sigma{sigma:g}", compute)
             if resumed and bar:
                 bar.update(config.horizon)
+            notes.add(f"P = {P:g}, sigma = {sigma:g}", arrays, seeds)
             broke.append(arrays["broken"])
             times.append(units.time_from_model(arrays["fracture_time"], args.units, params))
         broke, times = np.asarray(broke), np.asarray(times)
@@ -314,6 +307,7 @@ def _constant_stress(args, fit: bool) -> int:
         "fracture_time_units": f"{label['time']} (first check at which no bonded path joins "
                                "the edges; null: not broken within the horizon)",
         "per_P": {f"{P:g}": e for P, e in per_P.items()},
+        **notes.record(),
     }
     if fit:
         ml = [per_P[P]["maximum_likelihood"] for P in Ps]
@@ -334,6 +328,7 @@ def _constant_stress(args, fit: bool) -> int:
                 print(f"  {name}: sigma_b = {f['sigma_b']:.4g} {f['sigma_b_ci95']}, "
                       f"m = {f['m']:.3g} {f['m_ci95']}" + (f"  ({f['note']})" if f.get("note")
                                                             else ""))
+    notes.show()
     if fit:
         plots.save(plots.weibull_figure(per_P, units=args.units, title=f"{model.topology.rows}"
                                         f"x{model.topology.cols}, horizon {config.horizon} "
@@ -362,7 +357,7 @@ def _rate_sweep(args) -> int:
     rates = _values(args.speed, DEFAULT_RATES)  # in the reading of --units
     model_rates = [units.speed_to_model(v, args.units, params) for v in rates]
     params = params.replace(speed=units.speed_to_model(params.speed, args.units, params))
-    offsets = _check_seeds(args)
+    samples = Samples(args, model, Ps)
     _check_params(params, P=Ps, speed=model_rates)
     if any(v <= 0 for v in rates):
         raise ValueError(f"--speed values must be > 0, got {rates}")
@@ -373,23 +368,24 @@ def _rate_sweep(args) -> int:
     total = sum(config.max_steps(model, v, float(params.dt)) for v in model_rates)
     bar = _progress_bar(args, total, "rate-sweep")
     eps = {P: [] for P in Ps}
-    seeds = {}
+    seeds, notes = {}, _Notes()
     for i, (V, V_model) in enumerate(zip(rates, model_rates)):
         # one batch per speed (one horizon): every P and seed together
-        member_P = [P for P in Ps for _ in offsets]
-        member_seed = [args.seed0 + (i * len(Ps) + k) * args.seeds + o
-                       for k in range(len(Ps)) for o in offsets]
+        member_P = [P for P in Ps for _ in samples.offsets]
+        member_seed = [s for k in range(len(Ps)) for s in samples.seeds(i * len(Ps) + k)]
         seeds[f"{V:g}"] = member_seed
         p = params.replace(speed=V_model, P=jnp.asarray(member_P, jnp.result_type(float)))
 
         def compute(p=p, member_seed=member_seed):
-            state = _prepared_batch(model, p, member_seed, args)
-            return run_rate(model, state, p, config, progress=bar)
+            state = samples.batch(model, p, member_seed)
+            return {**run_rate(model, state, p, config, progress=bar),
+                    "prepared_as": identical_groups(state)}
 
         arrays, resumed = io.sweep_part(folder, f"V{V:g}", compute)
         if resumed and bar:
             bar.update(config.max_steps(model, V_model, float(params.dt)))
-        e = arrays["fracture_strain"].reshape(len(Ps), len(offsets))
+        notes.add(f"V = {V:g}", arrays, member_seed)
+        e = arrays["fracture_strain"].reshape(len(Ps), len(samples.offsets))
         for k, P in enumerate(Ps):
             eps[P].append(e[k])
     if bar:
@@ -404,6 +400,7 @@ def _rate_sweep(args) -> int:
         curves[P] = {"rate": rates, "fracture_strain": e, "n_fractured": n,
                      "fracture_strain_mean": mean, "fracture_strain_std": std}
     io.write_json(folder / io.RESULT, {
+        **notes.record(),
         "command": "rate-sweep", "versions": io.versions(), "params": params.to_dict(),
         **_units_record(args, params), "P": Ps, "rate": rates,
         "rate_units": f"{units.labels(args.units)['speed']} (d = 2 Delta)", "seeds": seeds,
@@ -419,6 +416,7 @@ def _rate_sweep(args) -> int:
     for P, c in curves.items():
         print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates} "
               f"({units.labels(args.units)['speed']})")
+    notes.show()
     print(f"wrote {folder / io.RESULT}")
     return 0
 
@@ -439,7 +437,8 @@ def _units_option(p: argparse.ArgumentParser) -> None:
 
 
 def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int,
-            sweep_defaults: dict[str, str] | None = None, preset: bool = False) -> None:
+            sweep_defaults: dict[str, str] | None = None, preset: bool = False,
+            start_from: bool = True) -> None:
     add_model_options(p, sweep=sweep, sweep_defaults=sweep_defaults, preset=preset)
     g = p.add_argument_group("realisations and run folder")
     g.add_argument("--seeds", type=int, default=seeds,
@@ -449,6 +448,8 @@ def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int,
                    help="preparation steps (default: 100 for <= 50 units, else 1000)")
     g.add_argument("--notch", choices=("auto", "on", "off"), default="auto",
                    help="notch the bottom row (auto: samples of more than 50 units)")
+    if start_from:
+        from_option(g)
     g.add_argument("--out", default=None, help="run folder (default runs/<command>)")
     g.add_argument("--resume", action="store_true",
                    help="continue the run in --out (same command and options)")

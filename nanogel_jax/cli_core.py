@@ -208,10 +208,11 @@ def _draw(args) -> int:
 
 # Options a manifest leaves out at these values: a run folder whose manifest lacks them
 # ran with these values (every pair could form a labile bond; the model's units; no
-# trajectory file; realisations prepared by the command itself), so it resumes with them
+# trajectory file nor movie; realisations prepared by the command itself), so it resumes with them
 # and refuses any other.
 IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra", "preset": "default",
-                    "trajectory": False, "from_file": None}
+                    "trajectory": False, "trajectory_format": "extxyz", "movie": False,
+                    "from_file": None}
 
 
 def vars_for_manifest(args) -> dict:

@@ -109,4 +109,42 @@ def save(fig_or_ax, path) -> None:
         sys.modules["matplotlib.pyplot"].close(fig)
 
 
-__all__ = ["draw_sample", "save"]
+def movie(model: Model, states, titles, path, fps: float = 5.0) -> None:
+    """An animation of one realisation's ``states`` (unbatched, of one sample), one frame
+    each drawn by :func:`draw_sample` in one fixed view, written to ``path`` by
+    matplotlib's animation writers: GIF (``.gif``, Pillow, which matplotlib installs) or
+    MP4 (``.mp4``, needs ffmpeg)."""
+    from matplotlib import animation
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    states, titles = list(states), list(titles)
+    if len(states) != len(titles) or not states:
+        raise ValueError(f"movie needs one title per state and at least one state, got "
+                         f"{len(states)} states and {len(titles)} titles")
+    suffix = str(path).rsplit(".", 1)[-1].lower()
+    if suffix == "gif":
+        writer = animation.PillowWriter(fps=fps)
+    elif suffix == "mp4":
+        if not animation.FFMpegWriter.isAvailable():
+            raise ValueError(f"movie {path}: MP4 needs ffmpeg, which is not installed; "
+                             "write a .gif instead")
+        writer = animation.FFMpegWriter(fps=fps)
+    else:
+        raise ValueError(f"movie {path}: the suffix must be .gif or .mp4")
+    xy = np.concatenate([np.asarray(s.positions).reshape(-1, 2) for s in states])
+    lo, hi = xy.min(axis=0) - 1.5, xy.max(axis=0) + 1.5
+    t = model.topology
+    fig, ax = _Figures.subplots(figsize=(min(12, 1.0 + 0.45 * t.cols * 3 / 2 * 1.3),
+                                         min(9, 1.5 + 0.45 * t.rows * 3.03 / 2)))
+    FigureCanvasAgg(fig)
+    with writer.saving(fig, str(path), dpi=100):
+        for state, title in zip(states, titles, strict=True):
+            ax.clear()
+            draw_sample(model, state, ax=ax, title=title)
+            ax.set_xlim(lo[0], hi[0])
+            ax.set_ylim(lo[1], hi[1])
+            fig.tight_layout()
+            writer.grab_frame()
+
+
+__all__ = ["draw_sample", "movie", "save"]

@@ -1,4 +1,9 @@
-"""Trajectory files that OVITO, ASE and VMD open: extended XYZ of one realisation's states.
+"""Trajectory files that OVITO, ASE and VMD open: one realisation's states as extended XYZ
+(:func:`write_extxyz`, through ASE) or GSD (:func:`write_gsd`, through the ``gsd``
+package, HOOMD's schema).
+
+Extended XYZ
+------------
 
 Each frame holds every node of the sample (``7 * n_units``: per unit its centre, then
 its six perimeter nodes counter-clockwise from 0 degrees) at ``z = 0``, in units of
@@ -13,6 +18,18 @@ and per-frame values (``step`` and whatever the caller adds, e.g. ``strain``). T
 bonds themselves vary in number from frame to frame, which extended XYZ cannot hold;
 their counts per node colour a fracture in OVITO (Color coding by ``labile_bonds``).
 Writing needs ASE (``pip install nanogel_jax[files]``).
+
+GSD
+---
+The same nodes and species (particle types ``C``, ``N``) with the bonds themselves,
+which GSD holds per frame: bond types ``intra`` (the 12 springs of every unit: six
+spokes, six ring edges), ``stable`` and ``labile`` (the connected inter-unit bonds of
+the frame), so OVITO draws the network and its fracture directly. The box is 2-D
+(``dimensions = 2``), one box for all frames that holds every frame's nodes, centred on
+the origin (positions are shifted by ``log/nanogel/origin``, the same in every frame);
+per-frame values go to ``log/nanogel/<name>`` and the node's unit to
+``log/particles/nanogel/unit``. Writing needs ``gsd`` (``pip install
+nanogel_jax[files]``).
 """
 
 from __future__ import annotations
@@ -24,6 +41,8 @@ import numpy as np
 from .lattice import N_LOCAL, N_PERIM
 
 SPECIES = ("C",) + ("N",) * N_PERIM
+BOND_TYPES = ("intra", "stable", "labile")
+FORMATS = ("extxyz", "gsd")
 
 
 def node_columns(state) -> dict[str, np.ndarray]:
@@ -80,3 +99,83 @@ def write_extxyz(path, states, info: list[dict] | None = None) -> Path:
     path = Path(path)
     ase.io.write(path, frames, format="extxyz")
     return path
+
+
+def _intra_springs(n_units: int) -> np.ndarray:
+    """``(12 n_units, 2)`` node indices of every unit's spokes and ring edges."""
+    k = np.arange(N_PERIM)
+    local = np.concatenate([np.stack([np.zeros(N_PERIM, int), 1 + k], axis=1),
+                            np.stack([1 + k, 1 + (k + 1) % N_PERIM], axis=1)])
+    return (local[None] + N_LOCAL * np.arange(n_units)[:, None, None]).reshape(-1, 2)
+
+
+def bond_groups(state) -> tuple[np.ndarray, np.ndarray]:
+    """``(group (M, 2), typeid (M,))`` of one unbatched state: its intra springs and its
+    connected inter-unit bonds, as node indices of :func:`node_columns` and indices of
+    :data:`BOND_TYPES`."""
+    n_units = np.asarray(state.positions).shape[0]
+    b = state.bonds
+    connected = np.asarray(b.occupied) & (np.asarray(b.weight) > 0.5)
+    node = lambda p: N_LOCAL * (p // N_PERIM) + 1 + p % N_PERIM  # noqa: E731
+    inter = np.stack([node(np.asarray(b.i)[connected]), node(np.asarray(b.j)[connected])],
+                     axis=1)
+    intra = _intra_springs(n_units)
+    typeid = np.concatenate([np.zeros(len(intra), int),
+                             np.where(np.asarray(b.labile)[connected], 2, 1)])
+    return np.concatenate([intra, inter]).astype(np.int32), typeid.astype(np.uint32)
+
+
+def write_gsd(path, states, info: list[dict] | None = None) -> Path:
+    """Write ``states`` (unbatched, one sample) as the frames of a GSD file (see the
+    module docstring); ``info`` as for :func:`write_extxyz`. Returns the path."""
+    try:
+        import gsd.hoomd
+    except ImportError:
+        raise ImportError("writing GSD needs the gsd package: pip install "
+                          "'nanogel_jax[files]' (or pip install gsd)") from None
+    states = list(states)
+    info = [{} for _ in states] if info is None else list(info)
+    if len(info) != len(states):
+        raise ValueError(f"info needs one dict per state: {len(info)} for {len(states)} states")
+    columns = [node_columns(state) for state in states]
+    if len({len(c["unit"]) for c in columns}) > 1:
+        raise ValueError("the states of one trajectory must be of one sample")
+    xy = np.concatenate([c["positions"][:, :2] for c in columns])
+    lo, hi = xy.min(axis=0) - 2.0, xy.max(axis=0) + 2.0
+    origin = (lo + hi) / 2
+    box = [float(hi[0] - lo[0]), float(hi[1] - lo[1]), 0.0, 0.0, 0.0, 0.0]
+    path = Path(path)
+    with gsd.hoomd.open(path, mode="w") as trajectory:
+        for state, cols, extra in zip(states, columns, info, strict=True):
+            frame = gsd.hoomd.Frame()
+            frame.configuration.step = int(np.asarray(state.step))
+            frame.configuration.dimensions = 2
+            frame.configuration.box = box
+            n = len(cols["unit"])
+            frame.particles.N = n
+            frame.particles.types = ["C", "N"]
+            frame.particles.typeid = np.tile([0] + [1] * N_PERIM, n // N_LOCAL).astype(
+                np.uint32)
+            position = cols["positions"].astype(np.float32)
+            position[:, :2] -= origin
+            frame.particles.position = position
+            group, typeid = bond_groups(state)
+            frame.bonds.N = len(group)
+            frame.bonds.types = list(BOND_TYPES)
+            frame.bonds.group = group
+            frame.bonds.typeid = typeid
+            frame.log["nanogel/origin"] = np.asarray(origin, np.float64)
+            frame.log["particles/nanogel/unit"] = cols["unit"].astype(np.int32)
+            for k, v in extra.items():
+                frame.log[f"nanogel/{k}"] = np.asarray([v], np.float64)
+            trajectory.append(frame)
+    return path
+
+
+def write(path, states, info: list[dict] | None = None) -> Path:
+    """Write a trajectory in the format of ``path``'s suffix (``.extxyz`` or ``.gsd``)."""
+    suffix = Path(path).suffix.lstrip(".")
+    if suffix not in FORMATS:
+        raise ValueError(f"trajectory file {path}: the suffix must be one of "
+                         f"{', '.join('.' + f for f in FORMATS)}")
+    return (write_gsd if suffix == "gsd" else write_extxyz)(path, states, info)

@@ -166,14 +166,17 @@ def test_tune_target_that_is_no_curve_is_refused(tmp_path, capsys, content, word
     assert not out.exists()
 
 
-def test_trajectory_without_ase_is_refused_before_the_run_folder(tmp_path, capsys,
-                                                                 monkeypatch):
+@pytest.mark.parametrize("fmt, package", [("extxyz", "ase"), ("gsd", "gsd")])
+def test_trajectory_without_its_writer_is_refused_before_the_run_folder(tmp_path, capsys,
+                                                                        monkeypatch, fmt,
+                                                                        package):
     import sys
 
-    monkeypatch.setitem(sys.modules, "ase", None)  # import ase raises ImportError
+    monkeypatch.setitem(sys.modules, package, None)  # import raises ImportError
     out = tmp_path / "run"
-    assert main([*SCENES["stretch"], "--trajectory", "--out", str(out)]) == 2
-    _one_error_line(capsys, "--trajectory", "ASE", "nanogel_jax[files]")
+    assert main([*SCENES["stretch"], "--trajectory", "--trajectory-format", fmt,
+                 "--out", str(out)]) == 2
+    _one_error_line(capsys, f"--trajectory-format {fmt}", package, "nanogel_jax[files]")
     assert not out.exists()
 
 

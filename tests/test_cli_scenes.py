@@ -91,8 +91,8 @@ def test_stretch_in_bond_units_is_the_intra_stretch_at_the_converted_speed(tmp_p
     bond, intra = tmp_path / "bond", tmp_path / "intra"
     assert main([*STRETCH, "--units", "bond", "--speed", str(V), "--trajectory", "--out",
                  str(bond)]) == 0
-    assert main([*STRETCH, "--units", "intra", "--speed", repr(V * r), "--out",
-                 str(intra)]) == 0
+    assert main([*STRETCH, "--units", "intra", "--speed", repr(V * r), "--trajectory",
+                 "--trajectory-format", "gsd", "--movie", "--out", str(intra)]) == 0
     b, i = (json.loads((f / io.RESULT).read_text()) for f in (bond, intra))
     assert b["units"] == "bond" and i["units"] == "intra"
     assert b["unit_labels"]["stress"] == "kappa_bond" and "kappa_bond" in b["stress_normalisation"]
@@ -106,13 +106,22 @@ def test_stretch_in_bond_units_is_the_intra_stretch_at_the_converted_speed(tmp_p
     np.testing.assert_array_equal(pb["P_of_strain"], pi["P_of_strain"])
     # a pull this fast is drag-dominated: both readings say so alike in result.json
     assert b["warnings"]["1"] and b["warnings"] == i["warnings"]
-    # --trajectory (bond run only) changes no number and writes the first seed's frames
+    # --trajectory (extended XYZ in the bond run, GSD and a movie in the intra run)
+    # changes no number and writes the first seed's frames
     import ase.io
+    import gsd.hoomd
+    from PIL import Image
 
     frames = ase.io.read(bond / "trajectory_P1.extxyz", index=":")
     assert not (intra / "trajectory_P1.extxyz").exists() and len(frames) >= 2
     strains = [f.info["strain"] for f in frames]
     assert strains[0] == 0 and np.all(np.diff(strains) > 0) and len(frames[0]) == 6 * 7
+    with gsd.hoomd.open(intra / "trajectory_P1.gsd") as t:
+        assert len(t) == len(frames) and t[0].particles.N == 6 * 7
+        np.testing.assert_allclose([f.log["nanogel/strain"][0] for f in t], strains)
+    with Image.open(intra / "movie_P1.gif") as movie:
+        assert movie.n_frames == len(frames)
+    assert not (bond / "movie_P1.gif").exists()
 
 
 def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, capsys):

@@ -1,12 +1,13 @@
-"""Trajectory files: extended XYZ frames read back by ASE hold the node positions, the
-per-node bond counts of the state and the per-frame values."""
+"""Trajectory files: extended XYZ frames read back by ASE, GSD frames read back by gsd,
+and both by OVITO, hold the node positions, the bonds (GSD) or per-node bond counts
+(extended XYZ) of the state and the per-frame values."""
 
 import numpy as np
 import pytest
 
 import nanogel_jax as ng
 from nanogel_jax.state import bond_counts
-from nanogel_jax.trajectory import write_extxyz
+from nanogel_jax.trajectory import BOND_TYPES, write, write_extxyz, write_gsd
 
 ase_io = pytest.importorskip("ase.io")
 
@@ -50,3 +51,56 @@ def test_a_batch_or_mixed_samples_are_refused(tmp_path, frames):
         write_extxyz(tmp_path / "m.extxyz", [states[0], other])
     with pytest.raises(ValueError, match="one dict per state"):
         write_extxyz(tmp_path / "i.extxyz", states, [{}])
+
+
+def test_gsd_frames_hold_the_network_with_its_bonds(tmp_path, frames):
+    hoomd = pytest.importorskip("gsd.hoomd")
+    model, states = frames
+    path = write_gsd(tmp_path / "t.gsd", states, [{"strain": 0.0}, {"strain": 0.125}])
+    with hoomd.open(path) as back:
+        assert len(back) == 2
+        for frame, state in zip(back, states, strict=True):
+            assert frame.configuration.dimensions == 2
+            assert frame.configuration.step == int(state.step)
+            xy = np.asarray(state.positions, float).reshape(-1, 2)
+            origin = frame.log["nanogel/origin"]
+            np.testing.assert_allclose(frame.particles.position[:, :2] + origin, xy,
+                                       atol=1e-5)
+            half = np.asarray(frame.configuration.box[:2]) / 2
+            assert np.all(np.abs(frame.particles.position[:, :2]) < half)
+            assert frame.particles.types == ["C", "N"]
+            np.testing.assert_array_equal(frame.particles.typeid[:7], [0] + [1] * 6)
+            counts = bond_counts(state.bonds)
+            n_intra = 12 * 8
+            assert frame.bonds.types == list(BOND_TYPES)
+            assert frame.bonds.N == n_intra + int(counts["total"])
+            typeid = frame.bonds.typeid
+            assert (typeid == 0).sum() == n_intra
+            assert (typeid == 1).sum() == int(counts["stable"])
+            assert (typeid == 2).sum() == int(counts["labile"])
+            # every bond joins two nodes a spring's length apart, inter-unit bonds only
+            # perimeter nodes of different units
+            group = frame.bonds.group
+            length = np.linalg.norm(xy[group[:, 0]] - xy[group[:, 1]], axis=1)
+            assert np.all(length < 2.0)
+            inter = group[typeid > 0]
+            assert np.all(inter % 7 != 0) and np.all(inter[:, 0] // 7 != inter[:, 1] // 7)
+        assert back[1].log["nanogel/strain"][0] == 0.125
+
+
+def test_ovito_reads_both_formats(tmp_path, frames):
+    ovito_io = pytest.importorskip("ovito.io")
+    model, states = frames
+    counts = bond_counts(states[1].bonds)
+    for suffix in ("extxyz", "gsd"):
+        path = write(tmp_path / f"t.{suffix}", states, [{"strain": 0.0}, {"strain": 0.1}])
+        pipeline = ovito_io.import_file(str(path))
+        assert pipeline.source.num_frames == 2
+        data = pipeline.compute(1)
+        assert data.particles.count == 8 * 7
+        if suffix == "gsd":
+            assert data.particles.bonds.count == 12 * 8 + int(counts["total"])
+        else:
+            assert int(np.sum(data.particles["labile_bonds"])) == 2 * int(counts["labile"])
+    with pytest.raises(ValueError, match="suffix must be one of"):
+        write(tmp_path / "t.xyz", states)

@@ -110,6 +110,7 @@ def _stretch_config(args):
 
 
 def _stretch(args) -> int:
+    from .. import plotting, trajectory
     from . import plots
     from .stretch import pull_warnings, run_stretch, summarise, summary_in_units
 
@@ -120,11 +121,7 @@ def _stretch(args) -> int:
     if not params.speed > 0:
         raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
     if args.trajectory:
-        try:
-            import ase  # noqa: F401
-        except ImportError:
-            raise ValueError("--trajectory writes extended XYZ with ASE, which is not "
-                             "installed: pip install 'nanogel_jax[files]'") from None
+        _check_writer(args.trajectory_format)
     speed = params.speed  # in the reading of --units
     params = params.replace(speed=units.speed_to_model(speed, args.units, params))
     label = units.labels(args.units)
@@ -148,9 +145,14 @@ def _stretch(args) -> int:
             rec["prepared_as"] = identical_groups(state)
             _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
                                seeds[0])
+            frames, info = _frames(rec, snaps, before, seeds[0])
             if args.trajectory:
-                _stretch_trajectory(rec, snaps, before, folder / f"trajectory_P{P:g}.extxyz",
-                                    seeds[0])
+                trajectory.write(folder / f"trajectory_P{P:g}.{args.trajectory_format}",
+                                 frames, info)
+            if args.movie:
+                plotting.movie(model, frames, [f"P = {P:g}, seed {seeds[0]}: strain "
+                                               f"{i['strain']:.3f}" for i in info],
+                               folder / f"movie_P{P:g}.gif")
             return rec
 
         arrays, resumed = io.sweep_part(folder, f"P{P:g}", compute)
@@ -221,14 +223,22 @@ def _stretch_snapshots(model, rec, snaps, before, path, seed):
     plots.save(fig, path)
 
 
-def _stretch_trajectory(rec, snaps, before, path, seed):
-    """Member 0 before the pull and at every chunk end, as extended XYZ frames."""
-    from ..trajectory import write_extxyz
-
+def _frames(rec, snaps, before, seed):
+    """Member 0 before the pull and at every chunk end, with the frames' strain and seed."""
     strain = rec["strain"][0]
-    write_extxyz(path, [before] + [s for _, s in snaps],
-                 [{"strain": 0.0, "seed": seed}] + [{"strain": strain[n - 1], "seed": seed}
-                                                    for n, _ in snaps])
+    return ([before] + [s for _, s in snaps],
+            [{"strain": 0.0, "seed": seed}] + [{"strain": float(strain[n - 1]), "seed": seed}
+                                               for n, _ in snaps])
+
+
+def _check_writer(fmt: str) -> None:
+    """Refuse --trajectory in a format whose writer is not installed."""
+    package = {"extxyz": "ase", "gsd": "gsd"}[fmt]
+    try:
+        __import__(package)
+    except ImportError:
+        raise ValueError(f"--trajectory-format {fmt} writes with {package}, which is not "
+                         "installed: pip install 'nanogel_jax[files]'") from None
 
 
 def _jsonable_summary(s: dict) -> dict:
@@ -490,10 +500,17 @@ def register(sub) -> None:
     _stretch_options(p)
     p.add_argument("--paired", action="store_true",
                    help="the same seeds for every P (paired comparison over realisations)")
-    p.add_argument("--trajectory", action="store_true",
-                   help="also write the first realisation of every P, before the pull and "
-                   "at every chunk end, as extended XYZ (trajectory_P<P>.extxyz; opens in "
-                   "OVITO and ASE; needs ase: pip install 'nanogel_jax[files]')")
+    g = p.add_argument_group("trajectory and movie of the first realisation of every P "
+                             "(before the pull and at every chunk end)")
+    g.add_argument("--trajectory", action="store_true",
+                   help="write its frames to trajectory_P<P>.<format>, which OVITO opens "
+                   "(needs pip install 'nanogel_jax[files]')")
+    g.add_argument("--trajectory-format", choices=("extxyz", "gsd"), default="extxyz",
+                   help="extxyz: extended XYZ (ASE, OVITO), nodes with their unit and "
+                   "bond counts; gsd: HOOMD's GSD (OVITO, gsd), nodes and the bonds "
+                   "themselves (intra, stable, labile)")
+    g.add_argument("--movie", action="store_true",
+                   help="write its frames as an animated GIF, movie_P<P>.gif")
     p.set_defaults(func=_stretch, speed=DEFAULT_SPEED)
 
     d = Creep()

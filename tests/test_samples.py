@@ -38,6 +38,11 @@ def test_a_stretch_from_a_prepared_file_repeats_the_stretch_that_prepares(tmp_pa
     own, started = _result(tmp_path / "own"), _result(tmp_path / "from")
     assert started["seeds"] == own["seeds"] == {"0.8": [0, 1]}
     assert started["per_P"] == own["per_P"]
+    # the preparation stated in steps and in tau (50 steps x dt 0.01; 6 units: no notch)
+    assert own["preparation"] == {"n_equilibrate_steps": 50, "dt": 0.01,
+                                  "duration_tau": 0.5, "notch": False}
+    assert started["preparation"] == {**own["preparation"], "from_file": str(state_file)}
+    assert "preparation: 50 steps x dt 0.01 = 0.5 tau" in capsys.readouterr().out
     manifest = io.read_manifest(tmp_path / "from")
     assert manifest["options"]["from_file"] == str(state_file)
     assert manifest["options"]["seeds"] == 2
@@ -76,6 +81,17 @@ def test_files_without_a_preparation_record_or_missing_are_refused(tmp_path, cap
         err = capsys.readouterr().err
         assert words in err, err
     assert not (tmp_path / "run").exists()
+
+
+def test_the_preparation_is_stated_at_the_dt_it_ran_with(tmp_path):
+    """A smaller --dt shortens the preparation in tau (the fast preset prepares at the
+    default dt); result.json says so."""
+    for extra, dt in ((["--dt", "0.005"], 0.005), (["--preset", "fast"], 0.01)):
+        out = tmp_path / extra[-1]
+        assert main(["stretch", *SAMPLE, *PULL, "--seeds", "1", *extra, "--out",
+                     str(out)]) == 0
+        prep = _result(out)["preparation"]
+        assert prep["dt"] == dt and prep["duration_tau"] == pytest.approx(50 * dt)
 
 
 def test_prepare_refuses_to_replace_a_file_unless_told(tmp_path, capsys):

@@ -22,7 +22,8 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import add_model_options, model_and_params, vars_for_manifest
-from .samples import Samples, from_option, identical_groups, independence_note
+from .samples import (N_EQUILIBRATE_HELP, Samples, from_option, identical_groups,
+                      independence_note)
 
 # Defaults are stated in the reading of --units, by default "bond" (docs/model.md, Units:
 # V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond = kappa/6).
@@ -128,6 +129,7 @@ def _stretch(args) -> int:
     config = _stretch_config(args)
     folder = io.open_run_folder(args.out or "runs/stretch", "stretch", vars_for_manifest(args),
                                 resume=args.resume, overwrite=args.overwrite)
+    print(samples.describe(model))
     total = len(Ps) * config.max_steps(model, float(params.speed), float(params.dt))
     bar = _progress_bar(args, total, "stretch")
     summaries, seeds_of, notes = {}, {}, _Notes()
@@ -165,6 +167,7 @@ def _stretch(args) -> int:
     warned = {P: pull_warnings(s) for P, s in summaries.items()}
     result = {
         "command": "stretch", "versions": io.versions(), "params": params.to_dict(),
+        "preparation": samples.preparation(model),
         **_units_record(args, params), "P": Ps,
         "seeds": {f"{P:g}": seeds_of[P] for P in Ps}, "paired": args.paired,
         "stress_normalisation": "x-force of the network on the fixed right-edge nodes "
@@ -275,6 +278,7 @@ def _constant_stress(args, fit: bool) -> int:
     folder = io.open_run_folder(args.out or f"runs/{args.command}", args.command,
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)
+    print(samples.describe(model))
     bar = _progress_bar(args, len(Ps) * len(sigmas) * config.horizon, args.command)
     per_P, seeds_of, notes = {}, {}, _Notes()
     for k, P in enumerate(Ps):
@@ -309,6 +313,7 @@ def _constant_stress(args, fit: bool) -> int:
         bar.close()
     result = {
         "command": args.command, "versions": io.versions(), "params": params.to_dict(),
+        "preparation": samples.preparation(model),
         **_units_record(args, params), "P": Ps, "sigma": sigmas, "seeds": seeds_of,
         "horizon_steps": config.horizon,
         "check_every_steps": config.check_every,
@@ -375,6 +380,7 @@ def _rate_sweep(args) -> int:
     folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)
+    print(samples.describe(model))
     total = sum(config.max_steps(model, v, float(params.dt)) for v in model_rates)
     bar = _progress_bar(args, total, "rate-sweep")
     eps = {P: [] for P in Ps}
@@ -412,6 +418,7 @@ def _rate_sweep(args) -> int:
     io.write_json(folder / io.RESULT, {
         **notes.record(),
         "command": "rate-sweep", "versions": io.versions(), "params": params.to_dict(),
+        "preparation": samples.preparation(model),
         **_units_record(args, params), "P": Ps, "rate": rates,
         "rate_units": f"{units.labels(args.units)['speed']} (d = 2 Delta)", "seeds": seeds,
         "fracture_strain_definition": "first strain from which the edges stay disconnected "
@@ -454,8 +461,7 @@ def _common(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds: int,
     g.add_argument("--seeds", type=int, default=seeds,
                    help="independent realisations per point (own preparation and notch)")
     g.add_argument("--seed0", type=int, default=0, help="first seed")
-    g.add_argument("--n-equilibrate", type=int, default=None,
-                   help="preparation steps (default: 100 for <= 50 units, else 1000)")
+    g.add_argument("--n-equilibrate", type=int, default=None, help=N_EQUILIBRATE_HELP)
     g.add_argument("--notch", choices=("auto", "on", "off"), default="auto",
                    help="notch the bottom row (auto: samples of more than 50 units)")
     if start_from:

@@ -35,6 +35,11 @@ from ..parameters import NAMES
 LOAD_OPTIONS = frozenset({"speed", "stress", "dt", "integrator", "preset"})
 # Options of the realisations themselves: a scene given --from takes the file's.
 REALISATION_OPTIONS = ("seeds", "seed0", "n_equilibrate", "notch")
+N_EQUILIBRATE_HELP = (
+    "unloaded equilibration steps of the preparation (default: 100 for <= 50 units, else "
+    "1000; at the default dt = 0.01 that is 1 or 10 tau). The preparation runs at --dt "
+    "(at 0.01 under --preset fast), so a smaller --dt shortens it in tau unless "
+    "--n-equilibrate is raised with it; the output and result.json state both")
 # Options of `nanogel prepare` that say where to write, not how the file was made.
 _NOT_RECORDED = frozenset({"func", "out", "overwrite", "command", "config"})
 
@@ -123,6 +128,34 @@ class Samples:
         block = 0 if self.file_state is not None else point * self.args.seeds
         return [self.args.seed0 + block + o for o in self.offsets]
 
+    def preparation(self, model) -> dict:
+        """How the realisations were prepared, for the output and ``result.json``: the
+        equilibration in steps and in tau (steps x the preparation's dt: a smaller
+        ``--dt`` with the default preset shortens it in tau unless ``--n-equilibrate``
+        is raised with it), the notch, and the state file where one was given."""
+        from ..presets import PRESETS
+        from .prepare import default_equilibration_steps, default_notch
+
+        options = vars(self.args) if self.record is None else self.record["options"]
+        dt = options.get("dt")
+        if dt is None or options.get("preset", "default") != "default":
+            dt = PRESETS["default"]["dt"]  # every preset prepares with the default
+        steps = options["n_equilibrate"]
+        steps = default_equilibration_steps(model) if steps is None else steps
+        notch = {"auto": default_notch(model), "on": True, "off": False}[options["notch"]]
+        out = {"n_equilibrate_steps": int(steps), "dt": float(dt),
+               "duration_tau": float(steps * dt), "notch": notch}
+        if self.record is not None:
+            out["from_file"] = self.args.from_file
+        return out
+
+    def describe(self, model) -> str:
+        """One line: the :meth:`preparation`."""
+        p = self.preparation(model)
+        return (f"preparation: {p['n_equilibrate_steps']} steps x dt {p['dt']:g} = "
+                f"{p['duration_tau']:g} tau unloaded, notch {'on' if p['notch'] else 'off'}"
+                + (f", from {p['from_file']}" if "from_file" in p else ""))
+
     def batch(self, model, params, seeds):
         """The prepared realisations ``seeds`` (P may be per member)."""
         if self.file_state is not None:
@@ -187,6 +220,7 @@ def _prepare(args) -> int:
     note = independence_note(identical_groups(state), seeds)
     if note:
         print(f"note: {note}")
+    print(samples.describe(model))
     print(f"wrote {out} (scenes start from it with --from {out})")
     return 0
 
@@ -200,8 +234,7 @@ def register(sub) -> None:
     g.add_argument("--seeds", type=int, default=8, help="realisations (own preparation and "
                    "notch each)")
     g.add_argument("--seed0", type=int, default=0, help="first seed")
-    g.add_argument("--n-equilibrate", type=int, default=None,
-                   help="preparation steps (default: 100 for <= 50 units, else 1000)")
+    g.add_argument("--n-equilibrate", type=int, default=None, help=N_EQUILIBRATE_HELP)
     g.add_argument("--notch", choices=("auto", "on", "off"), default="auto",
                    help="notch the bottom row (auto: samples of more than 50 units)")
     g.add_argument("--out", required=True, help="state file to write (.npz)")

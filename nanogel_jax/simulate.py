@@ -371,6 +371,8 @@ def run(
         if bar is not None:
             bar.update(n)
         if stop is not None and bool(np.all(np.asarray(state.stopped))):
+            if bar is not None:  # the steps every member skips count as done
+                bar.update(n_steps - done)
             break
     if bar is not None and isinstance(progress, bool):
         bar.close()

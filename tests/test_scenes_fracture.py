@@ -44,7 +44,11 @@ def test_cut_sample_fractures_at_first_check():
     assert not any(intact)
     cut = _cut_column(model, state, column=1)
     config = Creep(horizon=1000, check_every=100)
-    out = run_creep(model, cut, params, config)
+    from test_scenes_stretch import _Bar
+
+    bar = _Bar()
+    out = run_creep(model, cut, params, config, progress=bar)
+    assert bar.n == config.horizon  # stopped early, the bar still ends full
     assert out["broken"].all()
     np.testing.assert_array_equal(out["fracture_step"], [config.check_every] * 2)
     np.testing.assert_allclose(out["fracture_time"], config.check_every * params.dt)

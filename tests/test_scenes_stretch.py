@@ -114,6 +114,16 @@ def test_fracture_strain_from_records():
     assert np.isnan(out[1]) and np.isnan(out[2])
 
 
+class _Bar:
+    """Counts what a scene reports to its progress bar (tqdm's ``update``)."""
+
+    def __init__(self):
+        self.n = 0
+
+    def update(self, n):
+        self.n += n
+
+
 def test_stretch_of_a_cut_sample_stops_at_once():
     from test_scenes_fracture import _batch, _cut_column
 
@@ -121,10 +131,13 @@ def test_stretch_of_a_cut_sample_stops_at_once():
     params = ng.Params(P=1.0, speed=1e-2)
     state = _cut_column(model, _batch(model, params, [0, 1]), column=0)
     config = Stretch(max_strain=0.2, record_strain=0.002, chunk_records=5, confirm_strain=0.006)
-    _, rec, snaps = run_stretch(model, state, params, config)
+    bar = _Bar()
+    _, rec, snaps = run_stretch(model, state, params, config, progress=bar)
     np.testing.assert_allclose(rec["fracture_strain"], rec["strain"][:, 0], rtol=1e-6)
     assert rec["strain"].shape[1] == 5  # one chunk: the batch stopped early
     assert len(snaps) == 1
+    # the progress bar's horizon is the pull's own, and it ends full when all fracture
+    assert bar.n == config.max_steps(model, float(params.speed), float(params.dt))
     with pytest.raises(ValueError, match="speed"):
         run_stretch(model, state, params.replace(speed=0.0), config)
 

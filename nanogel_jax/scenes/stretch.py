@@ -183,6 +183,8 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         records = {k: np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
         eps_b = fracture_strain(records["strain"], records["fractured"], config.confirm_strain)
         if np.all(np.isfinite(eps_b)):
+            if bar:  # all fractured: the rest of the pull counts as done
+                bar.update(total - done)
             break
     if progress is True:
         bar.close()

@@ -154,7 +154,8 @@ def _demo(args) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     # about 10 records: the largest divisor of --steps not above steps // 10
     record_every = max(d for d in range(1, max(1, args.steps // 10) + 1) if args.steps % d == 0)
-    folder = io.open_run_folder(args.out, "demo", vars_for_manifest(args))
+    folder = io.open_run_folder(args.out, "demo", vars_for_manifest(args),
+                                overwrite=args.overwrite)
     topo = model.topology
     reading = "intra springs count" if topo.intra_counts else "intra springs not counted"
     print(f"sample {topo.rows}x{topo.cols}: {topo.n_units} units, {topo.n_nodes} nodes, "
@@ -228,6 +229,18 @@ def vars_for_manifest(args) -> dict:
             and not (k in IMPLICIT_OPTIONS and v == IMPLICIT_OPTIONS[k])}
 
 
+def add_out_option(p: argparse.ArgumentParser, default: str | None) -> None:
+    """``--out`` (the run folder; required without a default) and ``--overwrite`` of a
+    command that runs once into its folder."""
+    if default is None:
+        p.add_argument("--out", required=True, help="run folder (created)")
+    else:
+        p.add_argument("--out", default=default, help="run folder")
+    p.add_argument("--overwrite", action="store_true",
+                   help="clear --out first (only a folder holding nothing but the files runs "
+                   "write) and run again")
+
+
 def register(sub) -> None:
     from .cli import Formatter, command_help
 
@@ -235,7 +248,7 @@ def register(sub) -> None:
     add_model_options(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=1000, help="RK4 steps after preparation")
-    p.add_argument("--out", default="runs/demo", help="run folder")
+    add_out_option(p, "runs/demo")
     p.set_defaults(func=_demo)
 
     p = sub.add_parser("draw", help=command_help("draw"), formatter_class=Formatter)

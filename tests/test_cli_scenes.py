@@ -216,3 +216,19 @@ def test_overwrite_clears_only_what_runs_write(tmp_path, capsys):
     assert (out / "notes.docx").exists() and (out / io.RESULT).exists()
     assert main([*argv, "--out", str(out), "--overwrite", "--resume"]) == 2
     _one_error_line(capsys, "--overwrite and --resume exclude each other")
+
+
+@pytest.mark.parametrize("argv", [
+    ["demo", "--rows", "2", "--cols", "3", "--steps", "10"],
+    ["glsm-creep", "--t-end", "1"],
+], ids=lambda a: a[0])
+def test_one_shot_commands_rerun_with_overwrite(tmp_path, capsys, argv):
+    out = tmp_path / "run"
+    assert main([*argv, "--out", str(out)]) == 0
+    first = (out / io.RESULT).read_bytes()
+    capsys.readouterr()
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_error_line(capsys, "already holds a run")
+    assert (out / io.RESULT).read_bytes() == first
+    assert main([*argv, "--out", str(out), "--overwrite"]) == 0
+    assert (out / io.RESULT).exists()

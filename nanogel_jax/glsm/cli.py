@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from ..cli_core import add_out_option
 from ..io import open_run_folder, versions, write_json, write_npz
 from .options import (
     DEFAULT_FORM,
@@ -44,7 +45,7 @@ def _common(parser: argparse.ArgumentParser, t_end: float, n_records: int) -> No
                         help="time integrator")
     parser.add_argument("--t-end", type=float, default=t_end, help="duration in units of tau_R")
     parser.add_argument("--n-records", type=int, default=n_records, help="recorded samples")
-    parser.add_argument("--out", required=True, help="run folder (created)")
+    add_out_option(parser, None)
 
 
 def _params(args):
@@ -54,7 +55,8 @@ def _params(args):
 
 
 def _options(args) -> dict:
-    return {k: v for k, v in vars(args).items() if k not in ("out", "func", "config")}
+    return {k: v for k, v in vars(args).items()
+            if k not in ("out", "func", "config", "overwrite")}
 
 
 
@@ -62,7 +64,8 @@ def _options(args) -> dict:
 def _run_creep(args, kind: str) -> int:
     from . import plotting, scenes
 
-    folder = open_run_folder(args.out, args.command, _options(args))
+    folder = open_run_folder(args.out, args.command, _options(args),
+                             overwrite=args.overwrite)
     params = _params(args)
     result = scenes.creep(kind, args.mode, params, t_end=args.t_end, n_records=args.n_records,
                           form=args.energy_form, integrator=args.integrator)
@@ -80,7 +83,8 @@ def _run_creep(args, kind: str) -> int:
 def _run_relax(args) -> int:
     from . import plotting, scenes
 
-    folder = open_run_folder(args.out, args.command, _options(args))
+    folder = open_run_folder(args.out, args.command, _options(args),
+                             overwrite=args.overwrite)
     params = _params(args)
     result = scenes.relaxation(args.mode, params, held_strain=args.strain, t_end=args.t_end,
                                n_records=args.n_records, form=args.energy_form,

@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 from .. import io
-from ..cli_core import add_model_options, model_and_params, vars_for_manifest
+from ..cli_core import add_model_options, add_out_option, model_and_params, vars_for_manifest
 
 
 def _pairs(items):
@@ -82,7 +82,8 @@ def _tune(args) -> int:
                       observables=("stress",))
         target = traj.records["stress"]
         start = truth.replace(**{n: getattr(truth, n) * (1 + args.perturb) for n in fit_names})
-    folder = io.open_run_folder(args.out, "tune", vars_for_manifest(args))
+    folder = io.open_run_folder(args.out, "tune", vars_for_manifest(args),
+                                overwrite=args.overwrite)
     objective = tune.curve_objective(pull, state, target, wrt=fit_names, n_steps=args.steps,
                                      record_every=args.record_every)
     res = tune.fit(objective, start, fit_names, n_iter=args.iterations)
@@ -131,5 +132,5 @@ def register(sub) -> None:
                    help="steps relaxing the frozen network before the pull")
     g.add_argument("--iterations", type=int, default=40, help="optimiser iterations")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="runs/tune", help="run folder")
+    add_out_option(p, "runs/tune")
     p.set_defaults(func=_tune)

@@ -232,3 +232,18 @@ def test_one_shot_commands_rerun_with_overwrite(tmp_path, capsys, argv):
     assert (out / io.RESULT).read_bytes() == first
     assert main([*argv, "--out", str(out), "--overwrite"]) == 0
     assert (out / io.RESULT).exists()
+
+
+def test_a_slow_pull_is_not_drag_dominated(tmp_path):
+    """The drag warning of a fast pull (test above: V = 0.3 d/tau_bond) is absent from a
+    pull 25 times slower, whose drag at the peak is a small share of the peak stress."""
+    import numpy as np
+
+    out = tmp_path / "slow"
+    assert main(["stretch", *TINY, "--P", "1.0", "--seeds", "2", "--units", "intra",
+                 "--speed", "2e-3", "--max-strain", "0.2", "--out", str(out)]) == 0
+    r = json.loads((out / io.RESULT).read_text())
+    assert r["warnings"] == {}
+    s = r["per_P"]["1"]
+    assert all(e is not None for e in s["fracture_strain"])
+    assert np.max(s["drag_at_peak"]) < 0.25 * np.min(s["peak_stress"])

@@ -103,6 +103,33 @@ def _one_bond(kT, U0, r, n, reform):
     return survival
 
 
+def test_relaxed_network_gradient_matches_central_differences(x64):
+    """The relaxed (mean-field) estimator on a pulled 2x3 network, every slot of the
+    table included (empty ones too): d(sum of squared stresses)/d(kappa_inter, r0, kT)
+    finite and equal to central differences of the relaxed value itself."""
+    model = ng.make_model(2, 3, loading="velocity")
+    params = ng.Params(speed=1e-2, P=0.6).astype(jnp.float64)
+    state = ng.prepare(model, ng.init_state(model, 0, jnp.float64), params, n_equilibrate=60)
+    wrt = ("kappa_inter", "r0", "kT")
+
+    def loss(records):
+        return jnp.sum(records["stress"] ** 2)
+
+    def relaxed(p):  # one loss function: one compilation for every parameter value
+        return value_and_grad(model, state, p, loss, wrt=wrt,
+                              n_steps=200, record_every=20, observables=("stress",),
+                              estimator="relaxed")
+
+    _, grads, _ = relaxed(params)
+    for name in wrt:
+        assert np.isfinite(grads[name]), name
+        h = 1e-4 * getattr(params, name)
+        f = [relaxed(params.replace(**{name: getattr(params, name) + s * h}))[0]
+             for s in (1.0, -1.0)]
+        fd = (f[0] - f[1]) / (2 * h)
+        assert abs(grads[name] - fd) <= 1e-5 * abs(fd) + 1e-12, (name, grads[name], fd)
+
+
 def test_relaxed_single_bond_survival_and_derivatives_exact(x64):
     r"""One bond under constant tension, no reform: S = exp(-K_r t), and
     dS/dkT = S t K_r r0 F / kT^2, dS/dU0 = S t K_r (U0 in units of kT)."""

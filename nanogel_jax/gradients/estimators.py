@@ -149,6 +149,10 @@ def relaxed_weights(bonds, r, params: Params, scheme: str, reform_law: str, refo
     with :math:`h` = once bonded (and ``reform``). For the exact scheme this is
     :math:`\pi + (w - \pi)e^{-(K_r + K_f)\Delta t}`, the two-state chain's law.
     """
+    live = bonds.occupied & (r < params.r_cut)
+    # rates only at live slots' distances: an empty slot (r = 0) would give an infinite
+    # rate whose derivative is NaN even where the result is not selected
+    r = jnp.where(live, r, 1.0)
     log_kr = kinetics.log_rupture_rate(r, bonds.labile, params)
     if reform:
         log_kf = kinetics.log_reform_rate(r, bonds.labile, params, reform_law)
@@ -158,7 +162,7 @@ def relaxed_weights(bonds, r, params: Params, scheme: str, reform_law: str, refo
     w = bonds.weight
     h = bonds.bonded if reform else jnp.zeros_like(bonds.bonded)
     new = w * (1.0 - p_break) + (1.0 - w) * jnp.where(h, p_form, 0.0)
-    return jnp.where(bonds.occupied & (r < params.r_cut), new, 0.0)
+    return jnp.where(live, new, 0.0)
 
 
 def relaxed_step(model: Model, batch_axis: str | None = None):

@@ -308,6 +308,18 @@ def stack_states(states: list[NetworkState]) -> NetworkState:
     return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
 
 
+def member(states: NetworkState, b: int) -> NetworkState:
+    """Realisation ``b`` of a batch (the inverse of :func:`stack_states`), as host
+    (numpy) arrays: to draw it, save it, or write it to a trajectory."""
+    if jnp.ndim(states.step) != 1:
+        raise ValueError(f"member takes one realisation out of a batch; this state's step "
+                         f"has shape {tuple(jnp.shape(states.step))}")
+    n = int(jnp.shape(states.step)[0])
+    if not -n <= b < n:
+        raise ValueError(f"member {b} of a batch of {n} realisations")
+    return jax.tree_util.tree_map(lambda x: np.asarray(x[b]), states)
+
+
 def make_step(model: Model, replay: bool = False, batch_axis: str | None = None):
     """Build ``step(state, params, refresh_now[, weight]) -> state`` for one realisation.
 

@@ -174,3 +174,18 @@ def test_pull_warnings_name_a_drag_dominated_never_tense_or_fallen_apart_pull():
     (w,) = pull_warnings(dict(quiet, fracture_strain=np.array([0.004, 0.002])))
     assert "1 of 2 realisation(s) [1] were disconnected at the first record (strain " \
            "0.002)" in w and "--kT" in w
+
+
+def test_the_peak_stress_is_read_before_the_fracture():
+    """A member's peak is the largest stress up to its fracture strain: the recoil read
+    after the disconnection never counts; an unfractured member's is over all records."""
+    from nanogel_jax.scenes.stretch import peak_before_fracture
+
+    records = {"strain": np.tile([0.01, 0.02, 0.03, 0.04], (3, 1)),
+               "stress": np.array([[0.1, 0.3, 0.0, 0.5],   # recoil 0.5 after eps_b = 0.02
+                                   [0.1, 0.3, 0.2, 0.5],   # not fractured
+                                   [0.2, 0.1, 0.4, 0.6]]),  # fractured at the first record
+               "fracture_strain": np.array([0.02, np.nan, 0.01])}
+    peak, i = peak_before_fracture(records)
+    np.testing.assert_array_equal(peak, [0.3, 0.5, 0.2])
+    np.testing.assert_array_equal(i, [1, 3, 0])

@@ -53,3 +53,11 @@ def test_the_figure_shows_the_transition_window():
                                  1.0: {"sigma": sigma, "p_break": [0, 0, 0, 0.25, 1]}})
     pad = 0.03 * (0.12 - 0.08)
     assert (lo, hi) == (0.08 - pad, 0.12 + pad)
+
+
+def test_two_points_falling_with_stress_give_no_fit():
+    """Two usable stresses whose p_b falls with sigma: no positive slope, so no Weibull
+    law (a note, not sigma_b = inf)."""
+    fit = fit_least_squares([0.1, 0.2, 0.3], [0.0, 0.5, 0.25])
+    assert np.isnan(fit["sigma_b"]) and np.isnan(fit["m"])
+    assert "not positive" in fit["note"]

@@ -74,6 +74,9 @@ def fit_least_squares(sigma, p_break) -> dict:
     x, y = np.log(sigma[inner]), np.log(-np.log1p(-p[inner]))
     if inner.sum() == 2:
         m = (y[1] - y[0]) / (x[1] - x[0])
+        if not m > 0:
+            return _not_identified(f"the 2 usable points give slope m = {m:.3g}, not "
+                                   "positive")
         out = _not_identified("exactly 2 usable points: no uncertainty")
         out.update(sigma_b=float(math.exp(x[0] - y[0] / m)), m=float(m))
         return out

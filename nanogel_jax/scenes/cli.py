@@ -22,8 +22,7 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import add_model_options, model_and_params, vars_for_manifest
-from .samples import (N_EQUILIBRATE_HELP, Samples, from_option, identical_groups,
-                      independence_note)
+from .samples import N_EQUILIBRATE_HELP, Samples, from_option, identical_groups, independence_note
 
 # Defaults are stated in the reading of --units, by default "bond" (docs/model.md, Units:
 # V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond = kappa/6).
@@ -112,6 +111,7 @@ def _stretch_config(args):
 
 def _stretch(args) -> int:
     from .. import plotting, trajectory
+    from ..model import member
     from . import plots
     from .stretch import pull_warnings, run_stretch, summarise, summary_in_units
 
@@ -142,7 +142,7 @@ def _stretch(args) -> int:
 
         def compute(p=p, seeds=seeds, P=P):
             state = samples.batch(model, p, seeds)
-            before = _member(state, 0)
+            before = member(state, 0)
             _, rec, snaps = run_stretch(model, state, p, config, progress=bar)
             rec["prepared_as"] = identical_groups(state)
             _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
@@ -203,12 +203,6 @@ def _stretch(args) -> int:
     notes.show()
     print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
     return 0
-
-
-def _member(state, b):
-    import jax
-
-    return jax.tree_util.tree_map(lambda x: np.asarray(x[b]), state)
 
 
 def _stretch_snapshots(model, rec, snaps, before, path, seed):
@@ -384,7 +378,7 @@ def _rate_sweep(args) -> int:
     total = sum(config.max_steps(model, v, float(params.dt)) for v in model_rates)
     bar = _progress_bar(args, total, "rate-sweep")
     eps = {P: [] for P in Ps}
-    seeds, notes = {}, _Notes()
+    seeds, notes, warnings = {}, _Notes(), {}
     for i, (V, V_model) in enumerate(zip(rates, model_rates)):
         # one batch per speed (one horizon): every P and seed together
         member_P = [P for P in Ps for _ in samples.offsets]
@@ -402,8 +396,14 @@ def _rate_sweep(args) -> int:
             bar.update(config.max_steps(model, V_model, float(params.dt)))
         notes.add(f"V = {V:g}", arrays, member_seed)
         e = arrays["fracture_strain"].reshape(len(Ps), len(samples.offsets))
+        peak = arrays["peak_stress"].reshape(e.shape)
         for k, P in enumerate(Ps):
             eps[P].append(e[k])
+            if not np.any(peak[k] > 0):
+                warnings[f"V = {V:g}, P = {P:g}"] = (
+                    "the fixed-edge stress never becomes positive: no realisation is pulled "
+                    "into tension before it fails (drag-dominated: its fracture strain "
+                    "measures the pull, not the material)")
     if bar:
         bar.close()
     curves = {}
@@ -425,6 +425,7 @@ def _rate_sweep(args) -> int:
                                       "(confirmed over confirm_strain; null: not fractured "
                                       "by max_strain)",
         "per_P": {f"{P:g}": c for P, c in curves.items()},
+        "warnings": warnings,
     })
     io.write_npz(folder / "result.npz", rate=np.asarray(rates),
                  **{f"P{P:g}_fracture_strain": c["fracture_strain"] for P, c in curves.items()})
@@ -433,6 +434,8 @@ def _rate_sweep(args) -> int:
     for P, c in curves.items():
         print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates} "
               f"({units.labels(args.units)['speed']})")
+    for point, w in warnings.items():
+        print(f"warning ({point}): {w}")
     notes.show()
     print(f"wrote {folder / io.RESULT}")
     return 0

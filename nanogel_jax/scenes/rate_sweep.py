@@ -14,15 +14,16 @@ import numpy as np
 
 from ..model import Model
 from ..params import Params
-from .stretch import Stretch, run_stretch
+from .stretch import Stretch, peak_before_fracture, run_stretch
 
 
 def run_rate(model: Model, state, params: Params, config: Stretch = Stretch(),
              progress=False) -> dict[str, np.ndarray]:
-    """One speed: ``{"fracture_strain": (B,), "peak_stress": (B,)}`` of a prepared batch
+    """One speed: ``{"fracture_strain": (B,), "peak_stress": (B,)}`` (the peak before the
+    fracture, :func:`~nanogel_jax.scenes.stretch.peak_before_fracture`) of a prepared batch
     (``params.P`` may hold one value per member, ``params.speed`` is a scalar)."""
     _, rec, _ = run_stretch(model, state, params, config, progress=progress,
                             snapshot_member=None)
     return {"fracture_strain": rec["fracture_strain"],
-            "peak_stress": np.asarray(rec["stress"]).max(axis=1)}
+            "peak_stress": peak_before_fracture(rec)[0]}
 

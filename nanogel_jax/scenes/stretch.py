@@ -144,9 +144,8 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         ``(B, n)`` and ``"fracture_strain"`` to ``(B,)``; snapshots is a list of
         ``(number of records so far, state of the member)``.
     """
-    import jax
-
     from .. import simulate
+    from ..model import member
 
     if model.loading != "velocity":
         raise ValueError(f"the stretch scene needs model.loading='velocity', got "
@@ -178,8 +177,7 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         if on_chunk is not None:
             on_chunk(state, parts, done)
         if snapshot_member is not None:
-            member = jax.tree_util.tree_map(lambda x: np.asarray(x[snapshot_member]), state)
-            snapshots.append((done // rec, member))
+            snapshots.append((done // rec, member(state, snapshot_member)))
         records = {k: np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
         eps_b = fracture_strain(records["strain"], records["fractured"], config.confirm_strain)
         if np.all(np.isfinite(eps_b)):
@@ -216,11 +214,23 @@ def summarise(records) -> dict:
     out["fracture_strain"] = eps_b
     out["n_fractured"] = n
     out["fracture_strain_mean"], out["fracture_strain_sem"], _ = statistics.mean_sem(eps_b)
-    peak = np.asarray(records["stress"], float).max(axis=1)
+    peak, i_peak = peak_before_fracture(records)
     out["peak_stress"] = peak
-    i_peak = np.asarray(records["stress"], float).argmax(axis=1)
     out["drag_at_peak"] = np.asarray(records["drag_stress"], float)[np.arange(len(peak)), i_peak]
     return out
+
+
+def peak_before_fracture(records) -> tuple[np.ndarray, np.ndarray]:
+    """``(peak stress, its record index)`` of every member over the records up to its
+    fracture strain (all records where it did not fracture): what the fixed edge reads
+    after the disconnection is the recoil of the detached piece, not the material."""
+    stress = np.asarray(records["stress"], float)
+    strain = np.asarray(records["strain"], float)
+    eps_b = np.asarray(records["fracture_strain"], float)[:, None]
+    held = ~np.isfinite(eps_b) | (strain <= eps_b)
+    held[:, 0] = True  # a member fractured at its first record keeps that record
+    i_peak = np.where(held, stress, -np.inf).argmax(axis=1)
+    return stress[np.arange(len(stress)), i_peak], i_peak
 
 
 # A pull whose drag before the peak reaches this share of the peak stress is
@@ -235,7 +245,8 @@ def pull_warnings(summary: dict, share: float = DRAG_SHARE) -> list[str]:
     drag before the mean stress peak above ``share`` of that peak
     (:math:`\max_{\varepsilon \le \varepsilon_{peak}} \sigma_{drag} > s\,\sigma_{peak}`);
     or a fixed-edge stress that never becomes positive (no realisation is pulled into
-    tension before it fails). Empty when none holds."""
+    tension before it fails). Empty when none holds. (The peak and the drag are those of
+    the seed-averaged curves, ``stress_mean`` and ``drag_stress_mean``.)"""
     stress, drag = np.asarray(summary["stress_mean"]), np.asarray(summary["drag_stress_mean"])
     i = int(np.argmax(stress))
     peak = float(stress[i])
@@ -253,7 +264,8 @@ def pull_warnings(summary: dict, share: float = DRAG_SHARE) -> list[str]:
         out.append("the fixed-edge stress never becomes positive: no realisation is pulled "
                    "into tension before it fails (a slower pull lets the sample relax)")
     elif float(np.max(drag[:i + 1])) > share * peak:
-        out.append(f"drag-dominated pull: the mean viscous drag before the peak reaches "
+        out.append(f"drag-dominated pull: the seed-averaged viscous drag before the peak "
+                   f"rises to "
                    f"{float(np.max(drag[:i + 1])) / peak:.2f} of the peak stress (warning "
                    f"above {share:g}); the fixed edge sees a fraction of the clamp's force, "
                    "so pull slower to measure the material")

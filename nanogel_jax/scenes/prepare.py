@@ -23,7 +23,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .. import candidates, chemistry, simulate
+from .. import cache, candidates, chemistry, simulate
 from ..model import Model
 from ..params import Params
 from ..state import NetworkState
@@ -46,12 +46,12 @@ def default_notch(model: Model) -> bool:
 def unloaded(model: Model) -> Model:
     """The model of the equilibration: unloaded (``loading="free"``) and with every pair
     labile (``chemistry="any"``: the types are drawn only after it). Made once per model
-    and cached, so preparing realisations of a loaded model compiles the equilibration
-    only once."""
+    value and cached (``cache``), so preparing realisations of a loaded model, or of
+    equal models, compiles the equilibration only once."""
     if model.loading == "free" and model.chemistry == "any":
         return model
-    return model.__dict__.setdefault("_unloaded_twin",
-                                     model.replace(loading="free", chemistry="any"))
+    return cache.cached(model, "prepare.unloaded", (),
+                        lambda: model.replace(loading="free", chemistry="any"))
 
 
 def prepare(
@@ -96,9 +96,7 @@ def finish_preparation(model: Model, state: NetworkState, params: Params, notch:
         )
 
     P = params.P
-    key = ("finish_preparation", model.chemistry, notch, batched, jnp.ndim(P) > 0)
-    cache = model.__dict__.setdefault("_chunk_cache", {})
-    if key not in cache:
-        fn = jax.vmap(finish, in_axes=(0, 0 if jnp.ndim(P) else None)) if batched else finish
-        cache[key] = jax.jit(fn)
-    return cache[key](state, P)
+    key = (notch, batched, jnp.ndim(P) > 0)
+    fn = cache.cached(model, "prepare.finish", key, lambda: jax.jit(
+        jax.vmap(finish, in_axes=(0, 0 if jnp.ndim(P) else None)) if batched else finish))
+    return fn(state, P)

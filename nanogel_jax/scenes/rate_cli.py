@@ -1,0 +1,105 @@
+"""``nanogel rate-sweep``: fracture strain against pulling speed for several P, one batch
+of every P and seed per speed (:mod:`nanogel_jax.scenes.rate_sweep`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io, units
+from ..cli_core import model_and_params, vars_for_manifest
+from .cli import (
+    DEFAULT_RATES,
+    Notes,
+    check_params,
+    progress_bar,
+    stretch_config,
+    sweep_values,
+    units_record,
+)
+from .samples import Samples, identical_groups
+
+
+def rate_sweep_command(args) -> int:
+    import jax.numpy as jnp
+
+    from . import plots
+    from .rate_sweep import run_rate
+
+    model, params = model_and_params(args, loading="velocity")
+    Ps = sweep_values(args.P, [0.8, 1.0])
+    rates = sweep_values(args.speed, DEFAULT_RATES)  # in the reading of --units
+    model_rates = [units.speed_to_model(v, args.units, params) for v in rates]
+    params = params.replace(speed=units.speed_to_model(params.speed, args.units, params))
+    samples = Samples(args, model, Ps)
+    check_params(params, P=Ps, speed=model_rates)
+    if any(v <= 0 for v in rates):
+        raise ValueError(f"--speed values must be > 0, got {rates}")
+    config = stretch_config(args)
+    folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
+                                vars_for_manifest(args), resume=args.resume,
+                                overwrite=args.overwrite)
+    print(samples.describe(model))
+    total = sum(config.max_steps(model, v, float(params.dt)) for v in model_rates)
+    bar = progress_bar(args, total, "rate-sweep")
+    eps = {P: [] for P in Ps}
+    seeds, notes, warnings = {}, Notes(), {}
+    for i, (V, V_model) in enumerate(zip(rates, model_rates)):
+        # one batch per speed (one horizon): every P and seed together
+        member_P = [P for P in Ps for _ in samples.offsets]
+        member_seed = [s for k in range(len(Ps)) for s in samples.seeds(i * len(Ps) + k)]
+        seeds[f"{V:g}"] = member_seed
+        p = params.replace(speed=V_model, P=jnp.asarray(member_P, jnp.result_type(float)))
+
+        def compute(p=p, member_seed=member_seed):
+            state = samples.batch(model, p, member_seed)
+            return {**run_rate(model, state, p, config, progress=bar),
+                    "prepared_as": identical_groups(state)}
+
+        arrays, resumed = io.sweep_part(folder, f"V{V:g}", compute)
+        if resumed and bar:
+            bar.update(config.max_steps(model, V_model, float(params.dt)))
+        notes.add(f"V = {V:g}", arrays, member_seed)
+        e = arrays["fracture_strain"].reshape(len(Ps), len(samples.offsets))
+        peak = arrays["peak_stress"].reshape(e.shape)
+        for k, P in enumerate(Ps):
+            eps[P].append(e[k])
+            if not np.any(peak[k] > 0):
+                warnings[f"V = {V:g}, P = {P:g}"] = (
+                    "the fixed-edge stress never becomes positive: no realisation is pulled "
+                    "into tension before it fails (drag-dominated: its fracture strain "
+                    "measures the pull, not the material)")
+    if bar:
+        bar.close()
+    curves = {}
+    for P in Ps:
+        e = np.asarray(eps[P], float)  # (n_rates, seeds)
+        ok = np.isfinite(e)
+        n = ok.sum(axis=1)
+        mean = np.array([np.mean(r[f]) if f.any() else np.nan for r, f in zip(e, ok)])
+        std = np.array([np.std(r[f], ddof=1) if f.sum() > 1 else np.nan for r, f in zip(e, ok)])
+        curves[P] = {"rate": rates, "fracture_strain": e, "n_fractured": n,
+                     "fracture_strain_mean": mean, "fracture_strain_std": std}
+    io.write_json(folder / io.RESULT, {
+        **notes.record(),
+        "command": "rate-sweep", "versions": io.versions(), "params": params.to_dict(),
+        "preparation": samples.preparation(model),
+        **units_record(args, params), "P": Ps, "rate": rates,
+        "rate_units": f"{units.labels(args.units)['speed']} (d = 2 Delta)", "seeds": seeds,
+        "fracture_strain_definition": "first strain from which the edges stay disconnected "
+                                      "(confirmed over confirm_strain; null: not fractured "
+                                      "by max_strain)",
+        "per_P": {f"{P:g}": c for P, c in curves.items()},
+        "warnings": warnings,
+    })
+    io.write_npz(folder / "result.npz", rate=np.asarray(rates),
+                 **{f"P{P:g}_fracture_strain": c["fracture_strain"] for P, c in curves.items()})
+    plots.save(plots.rate_figure(curves, end_strain=config.max_strain, units=args.units),
+               folder / "fracture_strain_of_rate.png")
+    for P, c in curves.items():
+        print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates} "
+              f"({units.labels(args.units)['speed']})")
+    for point, w in warnings.items():
+        print(f"warning ({point}): {w}")
+    notes.show()
+    print(f"wrote {folder / io.RESULT}")
+    return 0

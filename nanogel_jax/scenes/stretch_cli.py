@@ -1,0 +1,144 @@
+"""``nanogel stretch``: constant-velocity pulls of every P, with snapshots, trajectory and
+movie of the first realisation (:mod:`nanogel_jax.scenes.stretch`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import io, units
+from ..cli_core import model_and_params, vars_for_manifest
+from .cli import Notes, check_params, progress_bar, stretch_config, sweep_values, units_record
+from .samples import Samples, identical_groups
+
+
+def stretch_command(args) -> int:
+    from .. import plotting, trajectory
+    from ..model import member
+    from . import plots
+    from .stretch import pull_warnings, run_stretch, summarise, summary_in_units
+
+    model, params = model_and_params(args, loading="velocity")
+    Ps = sweep_values(args.P, [params.P])
+    samples = Samples(args, model, Ps)
+    check_params(params, P=Ps)
+    if not params.speed > 0:
+        raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
+    if args.trajectory:
+        _check_writer(args.trajectory_format)
+    speed = params.speed  # in the reading of --units
+    params = params.replace(speed=units.speed_to_model(speed, args.units, params))
+    label = units.labels(args.units)
+    config = stretch_config(args)
+    folder = io.open_run_folder(args.out or "runs/stretch", "stretch", vars_for_manifest(args),
+                                resume=args.resume, overwrite=args.overwrite)
+    print(samples.describe(model))
+    total = len(Ps) * config.max_steps(model, float(params.speed), float(params.dt))
+    bar = progress_bar(args, total, "stretch")
+    summaries, seeds_of, notes = {}, {}, Notes()
+    for k, P in enumerate(Ps):
+        # --paired: every P prepares the same realisations (same bonds and notch; the
+        # stable/labile draw is shared too), so P values compare pair by pair.
+        seeds = samples.seeds(0 if args.paired else k)
+        seeds_of[P] = seeds
+        p = params.replace(P=P)
+
+        def compute(p=p, seeds=seeds, P=P):
+            state = samples.batch(model, p, seeds)
+            before = member(state, 0)
+            _, rec, snaps = run_stretch(model, state, p, config, progress=bar)
+            rec["prepared_as"] = identical_groups(state)
+            _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
+                               seeds[0])
+            frames, info = _frames(rec, snaps, before, seeds[0])
+            if args.trajectory:
+                trajectory.write(folder / f"trajectory_P{P:g}.{args.trajectory_format}",
+                                 frames, info)
+            if args.movie:
+                plotting.movie(model, frames, [f"P = {P:g}, seed {seeds[0]}: strain "
+                                               f"{i['strain']:.3f}" for i in info],
+                               folder / f"movie_P{P:g}.gif")
+            return rec
+
+        arrays, resumed = io.sweep_part(folder, f"P{P:g}", compute)
+        if resumed and bar:
+            bar.update(config.max_steps(model, float(params.speed), float(params.dt)))
+        summaries[P] = summary_in_units(summarise(arrays), args.units, params)
+        notes.add(f"P = {P:g}", arrays, seeds)
+    if bar:
+        bar.close()
+    warned = {P: pull_warnings(s) for P, s in summaries.items()}
+    result = {
+        "command": "stretch", "versions": io.versions(), "params": params.to_dict(),
+        "preparation": samples.preparation(model),
+        **units_record(args, params), "P": Ps,
+        "seeds": {f"{P:g}": seeds_of[P] for P in Ps}, "paired": args.paired,
+        "stress_normalisation": "x-force of the network on the fixed right-edge nodes "
+                                f"(tension positive) / undeformed height H0, units "
+                                f"{label['stress']}",
+        "N_labile_max": "floor(N_perimeter * inter_valence / 2) - N_stable",
+        "fracture_strain_definition": "first strain from which the left edge stays "
+                                      "disconnected from the right edge (the load-bearing "
+                                      "stress is zero for good), confirmed over "
+                                      f"{config.confirm_strain} strain; null: not fractured "
+                                      "by max_strain",
+        "speed": float(speed), "record_every_steps": config.record_every(
+            model, float(params.speed), float(params.dt)),
+        "per_P": {f"{P:g}": _jsonable_summary(s) for P, s in summaries.items()},
+        "warnings": {f"{P:g}": w for P, w in warned.items() if w},
+        **notes.record(),
+    }
+    io.write_json(folder / io.RESULT, result)
+    io.write_npz(folder / "result.npz", **{f"P{P:g}_{k}": v for P, s in summaries.items()
+                                           for k, v in s.items()})
+    fig = plots.stretch_figure(summaries, units=args.units, title=f"{model.topology.rows}x"
+                               f"{model.topology.cols}, V = {float(speed):g} "
+                               f"{label['speed']}, {args.seeds} seeds per P")
+    plots.save(fig, folder / "stretch.png")
+    for P, s in summaries.items():
+        print(f"P = {P:g}: fracture strain {s['fracture_strain_mean']:.4f} +- "
+              f"{s['fracture_strain_sem']:.4f} (sem; {s['n_fractured']}/{args.seeds} "
+              f"fractured); peak stress {np.mean(s['peak_stress']):.4g}, drag at peak "
+              f"{np.mean(s['drag_at_peak']):.3g} ({label['stress']})")
+    for P, found in result["warnings"].items():
+        for w in found:
+            print(f"warning (P = {P}): {w}")
+    notes.show()
+    print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
+    return 0
+
+
+def _stretch_snapshots(model, rec, snaps, before, path, seed):
+    """Member 0 before the pull, at the chunk end nearest the stress peak, and at the end."""
+    from . import plots
+
+    i_peak = int(np.argmax(rec["stress"][0]))
+    during = min(snaps, key=lambda s: abs(s[0] - 1 - i_peak))
+    after = snaps[-1]
+    strain = rec["strain"][0]
+    fig = plots.snapshots_figure(model, [before, during[1], after[1]], [
+        f"seed {seed}: before the pull",
+        f"near the stress peak, strain {strain[during[0] - 1]:.3f}",
+        f"end, strain {strain[after[0] - 1]:.3f}"])
+    plots.save(fig, path)
+
+
+def _frames(rec, snaps, before, seed):
+    """Member 0 before the pull and at every chunk end, with the frames' strain and seed."""
+    strain = rec["strain"][0]
+    return ([before] + [s for _, s in snaps],
+            [{"strain": 0.0, "seed": seed}] + [{"strain": float(strain[n - 1]), "seed": seed}
+                                               for n, _ in snaps])
+
+
+def _check_writer(fmt: str) -> None:
+    """Refuse --trajectory in a format whose writer is not installed."""
+    package = {"extxyz": "ase", "gsd": "gsd"}[fmt]
+    try:
+        __import__(package)
+    except ImportError:
+        raise ValueError(f"--trajectory-format {fmt} writes with {package}, which is not "
+                         "installed: pip install 'nanogel_jax[files]'") from None
+
+
+def _jsonable_summary(s: dict) -> dict:
+    return {k: (np.asarray(v).tolist() if np.ndim(v) else v) for k, v in s.items()}

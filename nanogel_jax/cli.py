@@ -38,7 +38,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                 "constant stress over a horizon: p_b(sigma), Weibull fits, sigma_b(P)"),
     "rate-sweep": ("nanogel_jax.scenes.cli",
                    "fracture strain versus pulling speed for several P"),
-    "preparation": ("nanogel_jax.reproduce",
+    "preparation": ("nanogel_jax.scenes.preparation",
                     "preparation statistics: bonds surviving equilibration, P, s"),
     "tune": ("nanogel_jax.gradients.cli",
              "fit spring parameters to a stress-strain curve (optax)"),

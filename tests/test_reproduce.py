@@ -13,20 +13,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nanogel_jax import cli, io, reproduce
+from nanogel_jax import cli, io
+from nanogel_jax.analysis import claims
+from nanogel_jax.experiments import publication, report
 
 
 @pytest.mark.parametrize("quick", [False, True])
 def test_every_experiment_is_a_valid_command(quick):
     parser = cli.build_parser()
-    for exp in reproduce.experiments(quick):
+    for exp in publication.experiments(quick):
         args = parser.parse_args([*exp.argv, "--out", "unused"])
         assert callable(args.func), exp.name
 
 
 def test_unknown_experiment_is_named(tmp_path):
     with pytest.raises(ValueError, match="--only: unknown experiment 'strech'"):
-        reproduce.run_all(tmp_path, quick=True, only=["strech"])
+        publication.run_all(tmp_path, quick=True, only=["strech"])
 
 
 def _stretch_result(eps_08, eps_1, stress_08, stress_1, sd=0.001):
@@ -50,7 +52,7 @@ def test_paired_difference_and_claims_from_known_numbers():
     # counts at 0.2, a lower bound; a pair whose P = 1 member did not fracture is left out
     st = _stretch_result([0.12, 0.13, 0.125, math.nan, 0.15], [0.10, 0.11, 0.104, 0.09,
                                                               math.nan], rise, rise + 0.0001)
-    d = reproduce.paired_difference(st)
+    d = claims.paired_difference(st)
     diffs = np.array([0.02, 0.02, 0.021, 0.2 - 0.09])
     assert d["n_pairs"] == 4 and d["n_censored_a"] == 1 and d["n_left_out"] == 1
     assert d["mean"] == pytest.approx(diffs.mean())
@@ -58,21 +60,21 @@ def test_paired_difference_and_claims_from_known_numbers():
     # a P = 1 member that never fractured leaves the claim undecided, however large z
     unbounded = _stretch_result([0.12, 0.13, 0.125, 0.15], [0.10, 0.11, 0.104, math.nan],
                                 rise, rise + 0.0001)
-    assert not reproduce.claims({"stretch": unbounded})[0]["holds"]
+    assert not claims.claims({"stretch": unbounded})[0]["holds"]
     st = _stretch_result([0.12, 0.13, 0.125, 0.122], [0.10, 0.11, 0.104, 0.09], rise,
                          rise + 0.0001)
     strain = np.tile(np.linspace(0.0, 0.2, 30), (4, 1))
     falling = np.tile(np.linspace(0.8, 0.7, 30), (4, 1)) + np.arange(4)[:, None] * 0.01
     members = {"strain": strain, "stable_fraction": falling,
                "fracture_strain": np.array([0.1, 0.12, 0.14, np.nan])}
-    found = reproduce.claims({"stretch": st, "stretch_members": {"0.8": members}})
+    found = claims.claims({"stretch": st, "stretch_members": {"0.8": members}})
     assert [c["holds"] for c in found] == [True, True, True], found
     # the same curves shifted apart by 10 sem below yield no longer coincide; a flat
     # P(eps) does not fall
     flat = dict(members, stable_fraction=np.full((4, 30), 0.8))
-    far = reproduce.claims({"stretch": _stretch_result([0.1] * 4, [0.1] * 4, rise,
-                                                       rise + 0.005),
-                            "stretch_members": {"0.8": flat}})
+    far = claims.claims({"stretch": _stretch_result([0.1] * 4, [0.1] * 4, rise,
+                                                    rise + 0.005),
+                         "stretch_members": {"0.8": flat}})
     assert [c["holds"] for c in far] == [False, False, False]
 
 
@@ -84,7 +86,7 @@ def test_rate_maximum_needs_an_interior_peak_and_a_fractured_slowest_speed():
     peak = sweep([1e-4], [[0.10, 0.11, 0.12]])
 
     def claim(*sweeps):
-        found = reproduce.claims(dict(zip(reproduce.RATE_SWEEPS, sweeps)))
+        found = claims.claims(dict(zip(claims.RATE_SWEEPS, sweeps)))
         assert len(found) == 1, found
         return found[0]
 
@@ -100,11 +102,10 @@ def test_rate_maximum_needs_an_interior_peak_and_a_fractured_slowest_speed():
 
 def test_rerun_skips_finished_experiments_and_the_report_is_written(tmp_path, monkeypatch,
                                                                     capsys):
-    tiny = [reproduce.Experiment("preparation", "tiny", (
-        "preparation", "--rows", "3", "--cols", "4", "--seeds", "2", "--P", "0.5",
-        "--P", "1.0", "--n-equilibrate", "20"))]
-    monkeypatch.setattr(reproduce, "experiments", lambda quick=False: tiny)
-    summary = reproduce.run_all(tmp_path, quick=True, progress=False)
+    tiny = [publication.Experiment("preparation", "tiny", "preparation", {
+        "rows": 3, "cols": 4, "seeds": 2, "P": (0.5, 1.0), "n_equilibrate": 20})]
+    monkeypatch.setattr(publication, "experiments", lambda quick=False: tiny)
+    summary = publication.run_all(tmp_path, quick=True, progress=False)
     first = io.read_json(tmp_path / "preparation" / io.RESULT)
     assert summary["experiments"]["preparation"]["finished"]
     prep = summary["tables"]["preparation"]
@@ -113,13 +114,13 @@ def test_rerun_skips_finished_experiments_and_the_report_is_written(tmp_path, mo
     assert prep["1"]["stable_fraction"][0] == pytest.approx(1.0)
     assert 0.0 < prep["0.5"]["stable_fraction"][0] < 1.0
     assert 0.0 < prep["1"]["surviving_fraction"][0] <= 1.0
-    report = (tmp_path / reproduce.REPORT).read_text()
-    assert report.startswith("# Reproduction report")
+    markdown = (tmp_path / report.REPORT).read_text()
+    assert markdown.startswith("# Reproduction report")
     # the report names the code each result came from (this checkout's commit)
     commit = io.source_commit()
     assert summary["experiments"]["preparation"]["source_commit"] == commit
-    assert reproduce._short_commit(commit) in report
-    reproduce.run_all(tmp_path, quick=True, progress=False)
+    assert report._short_commit(commit) in markdown
+    publication.run_all(tmp_path, quick=True, progress=False)
     assert "preparation: done" in capsys.readouterr().out
     assert io.read_json(tmp_path / "preparation" / io.RESULT) == first
 
@@ -148,7 +149,7 @@ def quick_run(tmp_path_factory):
 
 
 def _claim(out, start):
-    found = [c for c in reproduce.claims(reproduce.load_results(out))
+    found = [c for c in claims.claims(report.load_results(out))
              if c["claim"].startswith(start)]
     assert len(found) == 1, found
     return found[0]
@@ -156,7 +157,7 @@ def _claim(out, start):
 
 @pytest.mark.slow
 def test_quick_reproduction_finishes_and_regenerates_the_same_numbers(quick_run, tmp_path):
-    summary = io.read_json(quick_run / reproduce.SUMMARY)
+    summary = io.read_json(quick_run / report.SUMMARY)
     assert all(e["finished"] for e in summary["experiments"].values())
     _reproduce_quick(tmp_path, "preparation")
     assert io.read_json(tmp_path / "preparation" / io.RESULT)["versions"]["devices"] == 2
@@ -190,8 +191,8 @@ def test_quick_dual_crosslinked_sample_fractures_later(quick_run):
     fractures later than P = 1 by more than 3 standard errors of the paired difference."""
     st = io.read_json(quick_run / "stretch" / io.RESULT)
     assert st["units"] == "bond" and st["preset"]["name"] == "fast"
-    d = reproduce.paired_difference(st)
-    assert d["n_pairs"] >= reproduce.QUICK_STRETCH_SEEDS - 2, d
+    d = claims.paired_difference(st)
+    assert d["n_pairs"] >= publication.QUICK_STRETCH_SEEDS - 2, d
     assert d["mean"] > 3 * d["sem"], d
 
 
@@ -203,14 +204,14 @@ def test_strength_maximum_reads_fits_and_steps():
                 "maximum_likelihood": {"sigma_b": sb, "sigma_b_ci95": ci}}
 
     step = entry([0, 0, 0, 1], math.nan, [math.nan, math.nan])  # bracket (0.09, 0.10)
-    assert reproduce.sigma_b_interval(step, step["maximum_likelihood"]) == pytest.approx(
+    assert claims.sigma_b_interval(step, step["maximum_likelihood"]) == pytest.approx(
         (0.095, 0.09, 0.10))
     low = entry([0, 0.5, 1, 1], 0.080, [0.078, 0.082])
     peak = entry([0, 0, 0, 0.5], 0.110, [0.105, 0.115])
 
     def claim(per_P):
-        return reproduce.claims({"weibull": {"P": [0.5, 0.8, 1.0], "sigma_b_of_P": {},
-                                             "per_P": per_P}})[0]
+        return claims.claims({"weibull": {"P": [0.5, 0.8, 1.0], "sigma_b_of_P": {},
+                                          "per_P": per_P}})[0]
 
     assert claim({"0.5": low, "0.8": peak, "1": step})["holds"] is True
     assert claim({"0.5": low, "0.8": low, "1": step})["holds"] is False  # largest at P = 1
@@ -227,8 +228,8 @@ def test_constant_stress_parts_pool_per_P_and_refit():
 
     coarse = part([0.08, 0.09, 0.10], [0, 3, 8])
     fine = part([0.09, 0.0925, 0.095], [4, 5, 7])
-    assert reproduce.pooled_weibull({"weibull": coarse}) is coarse
-    wb = reproduce.pooled_weibull({"weibull": coarse, "weibull_fine": fine})
+    assert claims.pooled_weibull({"weibull": coarse}) is coarse
+    wb = claims.pooled_weibull({"weibull": coarse, "weibull_fine": fine})
     e = wb["per_P"]["0.8"]
     assert e["sigma"] == [0.08, 0.09, 0.0925, 0.095, 0.10]
     assert e["n_broken"] == [0, 7, 5, 7, 8] and e["n"] == [8, 16, 8, 8, 8]
@@ -238,5 +239,5 @@ def test_constant_stress_parts_pool_per_P_and_refit():
     assert 0.09 < wb["sigma_b_of_P"]["sigma_b"][0] < 0.095
     assert wb["parts"] == ["weibull", "weibull_fine"]
     with pytest.raises(ValueError, match="horizon_steps"):
-        reproduce.pooled_weibull({"weibull": coarse, "weibull_fine": part([0.09], [4],
-                                                                           horizon=5000)})
+        claims.pooled_weibull({"weibull": coarse, "weibull_fine": part([0.09], [4],
+                                                                        horizon=5000)})

@@ -215,6 +215,3 @@ def register(sub) -> None:
     p.set_defaults(func=rate_sweep_command)
     p.description = (f"speeds default to {list(DEFAULT_RATES)} d/tau_bond (d/tau with --units "
                      "intra), P to [0.8, 1.0]; one batch (one horizon) per speed")
-
-
-_check_params, _common = check_params, add_scene_options  # TEMPORARY until reproduce moves

@@ -15,15 +15,13 @@ KEEPS_BACKEND = textwrap.dedent("""
     matplotlib.use("svg")  # not Agg, and safe without a display
     import nanogel_jax as ng
     from nanogel_jax import plotting
-    from nanogel_jax.glsm import plotting as glsm_plotting
-    from nanogel_jax.scenes import plots
 
     out = Path(sys.argv[1])
     model = ng.make_model(2, 3)
     plotting.save(plotting.draw_sample(model, ng.init_state(model, seed=0)), out / "sample.png")
-    plots.save(plots.sigma_b_figure([0.5, 1.0], [0.02, 0.03], [0.01, 0.02], [0.03, 0.04]),
+    plotting.save(plotting.sigma_b_figure([0.5, 1.0], [0.02, 0.03], [0.01, 0.02], [0.03, 0.04]),
                out / "sigma_b.png")
-    glsm_plotting.plot_creep({"t_over_tau_R": [0, 1, 2], "strain": [0, 0.1, 0.15],
+    plotting.plot_creep({"t_over_tau_R": [0, 1, 2], "strain": [0, 0.1, 0.15],
                               "strain_relaxed": 0.2, "strain_glassy": 0.05, "scene": "creep",
                               "energy_form": "stress_free"}, out / "creep.png")
     print("backend:", matplotlib.get_backend())
@@ -53,7 +51,7 @@ def _texts(fig):
 
 
 def test_stretch_legend_names_std_band_and_sem():
-    from nanogel_jax.scenes.plots import stretch_figure
+    from nanogel_jax.plotting import stretch_figure
 
     eps = np.linspace(0, 0.2, 11)
     curve = {"strain": eps, "stress_mean": eps, "stress_std": 0.1 * eps,
@@ -69,7 +67,7 @@ def test_stretch_legend_names_std_band_and_sem():
 
 def test_weibull_without_a_fit_is_annotated_and_draws_every_point():
     from nanogel_jax.analysis.weibull import fit_least_squares, fit_maximum_likelihood
-    from nanogel_jax.scenes.plots import weibull_figure
+    from nanogel_jax.plotting import weibull_figure
 
     sigma = np.array([0.01, 0.02, 0.03, 0.04, 0.05])
 
@@ -97,8 +95,8 @@ def test_weibull_without_a_fit_is_annotated_and_draws_every_point():
 def test_scene_figures_show_themselves_in_jupyter_without_pyplot(fresh_python):
     """A scene figure is a cell's value in a notebook: it carries its own PNG
     representation, so it shows inline even where the session never imported pyplot."""
-    code = ("import sys\nfrom nanogel_jax.scenes import plots\n"
-            "fig = plots.sigma_b_figure([0.8, 1.0], [0.55, 0.58], [0.54, 0.57], [0.56, 0.59])\n"
+    code = ("import sys\nfrom nanogel_jax import plotting\n"
+            "fig = plotting.sigma_b_figure([0.8, 1.0], [0.55, 0.58], [0.54, 0.57], [0.56, 0.59])\n"
             "png = fig._repr_png_()\n"
             "print(png[:4] == b'\\x89PNG', len(png) > 1000, 'matplotlib.pyplot' in sys.modules)")
     assert fresh_python(code).stdout.split() == ["True", "True", "False"]

@@ -46,7 +46,7 @@ def test_all_or_none_broke_is_said_clearly():
 
 
 def test_the_figure_shows_the_transition_window():
-    from nanogel_jax.scenes.plots import _transition_window
+    from nanogel_jax.plotting.weibull import _transition_window
 
     sigma = [0.05, 0.08, 0.09, 0.10, 0.12]
     lo, hi = _transition_window({0.5: {"sigma": sigma, "p_break": [0, 0, 0.5, 1, 1]},

@@ -211,8 +211,7 @@ def summarise_pull(exp: PairedPull, records: dict, wall_s: float) -> dict:
 def pull_figure(folder: str | Path, png: str | Path):
     """The stretch figure (stress with its spread and drag, P(eps), s(eps)) of a finished
     pull, stresses in its units reading."""
-    from ..plotting import save
-    from ..scenes.plots import stretch_figure
+    from ..plotting import save, stretch_figure
 
     folder = Path(folder)
     res = io.read_json(folder / io.RESULT)

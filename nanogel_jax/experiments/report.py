@@ -79,9 +79,9 @@ def write_report(out: Path, design: list, quick: bool) -> dict:
             shutil.copyfile(png, figures / f"{name}_{png.name}")
     sweeps = rate_sweeps(results)
     if len(sweeps) > 1:
-        from ..scenes import plots
+        from .. import plotting
 
-        plots.save(plots.rate_figure(_rate_curves(sweeps), units=sweeps[0].get("units",
+        plotting.save(plotting.rate_figure(_rate_curves(sweeps), units=sweeps[0].get("units",
                                                                                "intra")),
                    figures / "rate_sweeps.png")
     wb = pooled_weibull(results)
@@ -175,20 +175,20 @@ def _pooled_weibull_figures(wb: dict, figures: Path, units: str) -> None:
     """``weibull_pooled.png`` (p_b(sigma) with the fitted law, and the probability plot)
     and ``sigma_b_pooled.png`` (sigma_b(P): maximum likelihood or a step's bracket, 95%),
     stresses labelled in the reading ``units`` of the constant-stress runs."""
-    from ..scenes import plots
+    from .. import plotting
 
     per_P = {float(P): e for P, e in wb["per_P"].items()}
-    plots.save(plots.weibull_figure(per_P, title=f"pooled: {' + '.join(wb['parts'])}, "
+    plotting.save(plotting.weibull_figure(per_P, title=f"pooled: {' + '.join(wb['parts'])}, "
                                     f"horizon {wb['horizon_steps']} steps", units=units),
                figures / "weibull_pooled.png")
     iv = np.array([sigma_b_interval(e, e["maximum_likelihood"]) for e in per_P.values()])
     if np.isfinite(iv).all():
-        plots.save(plots.sigma_b_figure(list(per_P), *iv.T, units=units),
+        plotting.save(plotting.sigma_b_figure(list(per_P), *iv.T, units=units),
                    figures / "sigma_b_pooled.png")
 
 
 def _rate_curves(sweeps: list[dict]) -> dict[float, dict]:
-    """eps_b(V) over several rate sweeps, per P, in the form of ``plots.rate_figure``."""
+    """eps_b(V) over several rate sweeps, per P, in the form of ``plotting.rate_figure``."""
     curves = {}
     for P in sweeps[0]["per_P"]:
         rows = rate_points(sweeps, P)

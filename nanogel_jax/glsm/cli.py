@@ -62,7 +62,8 @@ def _options(args) -> dict:
 
 
 def _run_creep(args, kind: str) -> int:
-    from . import plotting, scenes
+    from .. import plotting
+    from . import scenes
 
     folder = open_run_folder(args.out, args.command, _options(args),
                              overwrite=args.overwrite)
@@ -81,7 +82,8 @@ def _run_creep(args, kind: str) -> int:
 
 
 def _run_relax(args) -> int:
-    from . import plotting, scenes
+    from .. import plotting
+    from . import scenes
 
     folder = open_run_folder(args.out, args.command, _options(args),
                              overwrite=args.overwrite)

@@ -22,7 +22,7 @@ from .samples import Samples, identical_groups
 def rate_sweep_command(args) -> int:
     import jax.numpy as jnp
 
-    from . import plots
+    from .. import plotting
     from .rate_sweep import run_rate
 
     model, params = model_and_params(args, loading="velocity")
@@ -93,7 +93,7 @@ def rate_sweep_command(args) -> int:
     })
     io.write_npz(folder / "result.npz", rate=np.asarray(rates),
                  **{f"P{P:g}_fracture_strain": c["fracture_strain"] for P, c in curves.items()})
-    plots.save(plots.rate_figure(curves, end_strain=config.max_strain, units=args.units),
+    plotting.save(plotting.rate_figure(curves, end_strain=config.max_strain, units=args.units),
                folder / "fracture_strain_of_rate.png")
     for P, c in curves.items():
         print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates} "

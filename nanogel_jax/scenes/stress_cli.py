@@ -22,7 +22,7 @@ def weibull_command(args) -> int:
 
 def _constant_stress(args, fit: bool) -> int:
     from ..analysis import weibull
-    from . import plots
+    from .. import plotting
     from .creep import Creep, run_creep
 
     model, params = model_and_params(args, loading="stress")
@@ -106,14 +106,14 @@ def _constant_stress(args, fit: bool) -> int:
                                                             else ""))
     notes.show()
     if fit:
-        plots.save(plots.weibull_figure(per_P, units=args.units, title=f"{model.topology.rows}"
+        plotting.save(plotting.weibull_figure(per_P, units=args.units, title=f"{model.topology.rows}"
                                         f"x{model.topology.cols}, horizon {config.horizon} "
                                         "steps"), folder / "weibull.png")
         if len(Ps) > 1:
             sb = result["sigma_b_of_P"]
             ci = np.asarray([c if c is not None else [np.nan, np.nan]
                              for c in sb["sigma_b_ci95"]], float)
-            plots.save(plots.sigma_b_figure(Ps, sb["sigma_b"], ci[:, 0], ci[:, 1], args.units),
+            plotting.save(plotting.sigma_b_figure(Ps, sb["sigma_b"], ci[:, 0], ci[:, 1], args.units),
                        folder / "sigma_b_of_P.png")
     print(f"wrote {folder / io.RESULT}")
     return 0

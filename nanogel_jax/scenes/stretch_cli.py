@@ -14,7 +14,6 @@ from .samples import Samples, identical_groups
 def stretch_command(args) -> int:
     from .. import plotting, trajectory
     from ..model import member
-    from . import plots
     from .stretch import pull_warnings, run_stretch, summarise, summary_in_units
 
     model, params = model_and_params(args, loading="velocity")
@@ -90,10 +89,10 @@ def stretch_command(args) -> int:
     io.write_json(folder / io.RESULT, result)
     io.write_npz(folder / "result.npz", **{f"P{P:g}_{k}": v for P, s in summaries.items()
                                            for k, v in s.items()})
-    fig = plots.stretch_figure(summaries, units=args.units, title=f"{model.topology.rows}x"
+    fig = plotting.stretch_figure(summaries, units=args.units, title=f"{model.topology.rows}x"
                                f"{model.topology.cols}, V = {float(speed):g} "
                                f"{label['speed']}, {args.seeds} seeds per P")
-    plots.save(fig, folder / "stretch.png")
+    plotting.save(fig, folder / "stretch.png")
     for P, s in summaries.items():
         print(f"P = {P:g}: fracture strain {s['fracture_strain_mean']:.4f} +- "
               f"{s['fracture_strain_sem']:.4f} (sem; {s['n_fractured']}/{args.seeds} "
@@ -109,17 +108,17 @@ def stretch_command(args) -> int:
 
 def _stretch_snapshots(model, rec, snaps, before, path, seed):
     """Member 0 before the pull, at the chunk end nearest the stress peak, and at the end."""
-    from . import plots
+    from .. import plotting
 
     i_peak = int(np.argmax(rec["stress"][0]))
     during = min(snaps, key=lambda s: abs(s[0] - 1 - i_peak))
     after = snaps[-1]
     strain = rec["strain"][0]
-    fig = plots.snapshots_figure(model, [before, during[1], after[1]], [
+    fig = plotting.snapshots_figure(model, [before, during[1], after[1]], [
         f"seed {seed}: before the pull",
         f"near the stress peak, strain {strain[during[0] - 1]:.3f}",
         f"end, strain {strain[after[0] - 1]:.3f}"])
-    plots.save(fig, path)
+    plotting.save(fig, path)
 
 
 def _frames(rec, snaps, before, seed):

@@ -1,50 +1,14 @@
-"""Matplotlib drawings: network snapshots (more plots are added by the scenes)."""
+"""A sample's network: nodes, intra springs, stable and labile bonds (:func:`draw_sample`);
+snapshots side by side (:func:`snapshots_figure`); a movie of one realisation
+(:func:`movie`)."""
 
 from __future__ import annotations
 
-import functools
-import io
-import sys
-
 import numpy as np
 
-from .model import Model
-from .state import NetworkState
-
-
-class _Figures:
-    """``subplots`` as in pyplot, on a bare :class:`matplotlib.figure.Figure`.
-
-    No pyplot state and no backend switch: the figure is saved (PNG through the Agg
-    renderer) whatever backend the session uses, headless or inline in Jupyter, and is
-    freed with its last reference. It shows itself in Jupyter as a PNG when it is a cell's
-    value, whether or not the session imported pyplot.
-    """
-
-    @staticmethod
-    def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
-        fig = _shown_figure()(figsize=figsize)
-        return fig, fig.subplots(nrows, ncols, **kwargs)
-
-
-@functools.cache
-def _shown_figure():
-    from matplotlib.figure import Figure
-
-    class ShownFigure(Figure):
-        """A figure that Jupyter displays through its PNG representation."""
-
-        def _repr_png_(self):
-            buffer = io.BytesIO()
-            self.savefig(buffer, format="png", bbox_inches="tight")
-            return buffer.getvalue()
-
-    return ShownFigure
-
-
-def _agg():
-    """The figure factory of the plots that are saved to files (:class:`_Figures`)."""
-    return _Figures
+from ..model import Model
+from ..state import NetworkState
+from .figures import _agg, _Figures
 
 
 def draw_sample(model: Model, state: NetworkState, ax=None, title: str | None = None,
@@ -98,15 +62,16 @@ def draw_sample(model: Model, state: NetworkState, ax=None, title: str | None = 
     return ax
 
 
-def save(fig_or_ax, path) -> None:
-    """Save a figure (or the figure of an axes) as PNG and close it (a pyplot figure is
-    closed in pyplot too; the backend in use is left as it is)."""
-    fig = fig_or_ax.figure if hasattr(fig_or_ax, "figure") and not hasattr(fig_or_ax, "savefig") \
-        else fig_or_ax
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    if "matplotlib.pyplot" in sys.modules:
-        sys.modules["matplotlib.pyplot"].close(fig)
+def snapshots_figure(model, states, labels):
+    """Network snapshots side by side (e.g. before, during and after fracture)."""
+    plt = _agg()
+    t = model.topology
+    fig, axes = plt.subplots(len(states), 1, figsize=(7, 3.2 * len(states) * t.rows / t.cols
+                                                      + 1.0))
+    axes = np.atleast_1d(axes)
+    for ax, st, lab in zip(axes, states, labels, strict=True):
+        draw_sample(model, st, ax=ax, title=lab, show_broken=False)
+    return fig
 
 
 def movie(model: Model, states, titles, path, fps: float = 5.0) -> None:
@@ -145,6 +110,3 @@ def movie(model: Model, states, titles, path, fps: float = 5.0) -> None:
             ax.set_ylim(lo[1], hi[1])
             fig.tight_layout()
             writer.grab_frame()
-
-
-__all__ = ["draw_sample", "movie", "save"]

@@ -1,5 +1,5 @@
-"""Plots of gLSM scene results versus t/tau_R (bare matplotlib figures saved as PNG; no
-pyplot state, the session's backend is left as it is)."""
+"""Plots of gLSM (gel particle) scene results versus t/tau_R (bare matplotlib figures
+saved as PNG; no pyplot state, the session's backend is left as it is)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ def plot_creep(result: dict, path: str | Path) -> Path:
     ax.plot(result["t_over_tau_R"], result["strain"], label="strain")
     ax.axhline(result["strain_relaxed"], ls="--", c="k", label="relaxed equilibrium")
     ax.axhline(result["strain_glassy"], ls=":", c="gray", label="glassy (memory frozen)")
-    ax.set(xlabel="t / tau_R", ylabel="strain", title=f"{result['scene']} ({result['energy_form']})")
+    ax.set(xlabel="t / tau_R", ylabel="strain",
+           title=f"{result['scene']} ({result['energy_form']})")
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=100)

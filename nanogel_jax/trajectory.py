@@ -66,6 +66,15 @@ def node_columns(state) -> dict[str, np.ndarray]:
             "unit": np.repeat(np.arange(n_units), N_LOCAL), **counts}
 
 
+def _frames_and_info(states, info):
+    """``(states, info)`` as lists, one dict of per-frame values per state."""
+    states = list(states)
+    info = [{} for _ in states] if info is None else list(info)
+    if len(info) != len(states):
+        raise ValueError(f"info needs one dict per state: {len(info)} for {len(states)} states")
+    return states, info
+
+
 def write_extxyz(path, states, info: list[dict] | None = None) -> Path:
     """Write ``states`` (unbatched, one sample) as the frames of an extended XYZ file.
 
@@ -78,10 +87,7 @@ def write_extxyz(path, states, info: list[dict] | None = None) -> Path:
     except ImportError:
         raise ImportError("writing extended XYZ needs ASE: pip install 'nanogel_jax[files]' "
                           "(or pip install ase)") from None
-    states = list(states)
-    info = [{} for _ in states] if info is None else list(info)
-    if len(info) != len(states):
-        raise ValueError(f"info needs one dict per state: {len(info)} for {len(states)} states")
+    states, info = _frames_and_info(states, info)
     frames = []
     for state, extra in zip(states, info, strict=True):
         cols = node_columns(state)
@@ -133,10 +139,7 @@ def write_gsd(path, states, info: list[dict] | None = None) -> Path:
     except ImportError:
         raise ImportError("writing GSD needs the gsd package: pip install "
                           "'nanogel_jax[files]' (or pip install gsd)") from None
-    states = list(states)
-    info = [{} for _ in states] if info is None else list(info)
-    if len(info) != len(states):
-        raise ValueError(f"info needs one dict per state: {len(info)} for {len(states)} states")
+    states, info = _frames_and_info(states, info)
     columns = [node_columns(state) for state in states]
     if len({len(c["unit"]) for c in columns}) > 1:
         raise ValueError("the states of one trajectory must be of one sample")

@@ -8,6 +8,15 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 
+def _saved(fig, ax, result: dict, ylabel: str, path) -> Path:
+    ax.set(xlabel="t / tau_R", ylabel=ylabel,
+           title=f"{result['scene']} ({result['energy_form']})")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return Path(path)
+
+
 def plot_creep(result: dict, path: str | Path) -> Path:
     """Strain vs t/tau_R with the relaxed (long-time) and glassy static strains."""
     fig = Figure(figsize=(6, 4))
@@ -15,12 +24,7 @@ def plot_creep(result: dict, path: str | Path) -> Path:
     ax.plot(result["t_over_tau_R"], result["strain"], label="strain")
     ax.axhline(result["strain_relaxed"], ls="--", c="k", label="relaxed equilibrium")
     ax.axhline(result["strain_glassy"], ls=":", c="gray", label="glassy (memory frozen)")
-    ax.set(xlabel="t / tau_R", ylabel="strain",
-           title=f"{result['scene']} ({result['energy_form']})")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    return Path(path)
+    return _saved(fig, ax, result, "strain", path)
 
 
 def plot_relaxation(result: dict, path: str | Path) -> Path:
@@ -31,9 +35,4 @@ def plot_relaxation(result: dict, path: str | Path) -> Path:
     if "force_analytic" in result:
         ax.plot(result["t_over_tau_R"], result["force_analytic"], "k--", label="analytic")
     ax.axhline(result["force_relaxed"], ls=":", c="gray", label="relaxed limit")
-    ax.set(xlabel="t / tau_R", ylabel="holding force",
-           title=f"{result['scene']} ({result['energy_form']})")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    return Path(path)
+    return _saved(fig, ax, result, "holding force", path)

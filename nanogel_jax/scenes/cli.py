@@ -21,7 +21,7 @@ import argparse
 
 from .. import units
 from ..cli_core import add_model_options
-from .samples import N_EQUILIBRATE_HELP, from_option, independence_note
+from .samples import N_EQUILIBRATE_HELP, from_option, identical_groups, independence_note
 
 # Defaults are stated in the reading of --units, by default "bond" (docs/model.md, Units:
 # V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond = kappa/6).
@@ -81,6 +81,23 @@ class Notes:
     def show(self) -> None:
         for point, note in self.by_point.items():
             print(f"note ({point}): {note}")
+
+
+def sweep_point(folder, name: str, samples, model, params, seeds, run, bar, steps: int):
+    """One point of a sweep, kept as part ``name`` of the run folder: the realisations
+    ``seeds`` of ``samples`` run by ``run(state) -> arrays``, with ``prepared_as``
+    (:func:`~nanogel_jax.scenes.samples.identical_groups`) added; under ``--resume`` a
+    finished part is read back instead, the progress bar advanced by its ``steps``."""
+    from .. import io
+
+    def compute():
+        state = samples.batch(model, params, seeds)
+        return {**run(state), "prepared_as": identical_groups(state)}
+
+    arrays, resumed = io.sweep_part(folder, name, compute)
+    if resumed and bar:
+        bar.update(steps)
+    return arrays
 
 
 def progress_bar(args, total, desc):

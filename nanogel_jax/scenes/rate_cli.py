@@ -7,16 +7,9 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import (
-    DEFAULT_RATES,
-    Notes,
-    check_params,
-    progress_bar,
-    stretch_config,
-    sweep_values,
-    units_record,
-)
-from .samples import Samples, identical_groups
+from .cli import (DEFAULT_RATES, Notes, check_params, progress_bar, stretch_config, sweep_point,
+                   sweep_values, units_record)
+from .samples import Samples
 
 
 def rate_sweep_command(args) -> int:
@@ -50,14 +43,11 @@ def rate_sweep_command(args) -> int:
         seeds[f"{V:g}"] = member_seed
         p = params.replace(speed=V_model, P=jnp.asarray(member_P, jnp.result_type(float)))
 
-        def compute(p=p, member_seed=member_seed):
-            state = samples.batch(model, p, member_seed)
-            return {**run_rate(model, state, p, config, progress=bar),
-                    "prepared_as": identical_groups(state)}
+        def pull(state, p=p):
+            return run_rate(model, state, p, config, progress=bar)
 
-        arrays, resumed = io.sweep_part(folder, f"V{V:g}", compute)
-        if resumed and bar:
-            bar.update(config.max_steps(model, V_model, float(params.dt)))
+        arrays = sweep_point(folder, f"V{V:g}", samples, model, p, member_seed, pull, bar,
+                             config.max_steps(model, V_model, float(params.dt)))
         notes.add(f"V = {V:g}", arrays, member_seed)
         e = arrays["fracture_strain"].reshape(len(Ps), len(samples.offsets))
         peak = arrays["peak_stress"].reshape(e.shape)

@@ -8,8 +8,9 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import DEFAULT_STRESSES, Notes, check_params, progress_bar, sweep_values, units_record
-from .samples import Samples, identical_groups
+from .cli import (DEFAULT_STRESSES, Notes, check_params, progress_bar, sweep_point, sweep_values,
+                   units_record)
+from .samples import Samples
 
 
 def creep_command(args) -> int:
@@ -21,8 +22,8 @@ def weibull_command(args) -> int:
 
 
 def _constant_stress(args, fit: bool) -> int:
-    from ..analysis import weibull
     from .. import plotting
+    from ..analysis import weibull
     from .creep import Creep, run_creep
 
     model, params = model_and_params(args, loading="stress")
@@ -49,14 +50,11 @@ def _constant_stress(args, fit: bool) -> int:
             seeds_of[f"{P:g}/{sigma:g}"] = seeds
             p = params.replace(P=P, stress=sigma_model)
 
-            def compute(p=p, seeds=seeds):
-                state = samples.batch(model, p, seeds)
-                return {**run_creep(model, state, p, config, progress=bar),
-                        "prepared_as": identical_groups(state)}
+            def hold(state, p=p):
+                return run_creep(model, state, p, config, progress=bar)
 
-            arrays, resumed = io.sweep_part(folder, f"P{P:g}_sigma{sigma:g}", compute)
-            if resumed and bar:
-                bar.update(config.horizon)
+            arrays = sweep_point(folder, f"P{P:g}_sigma{sigma:g}", samples, model, p, seeds,
+                                 hold, bar, config.horizon)
             notes.add(f"P = {P:g}, sigma = {sigma:g}", arrays, seeds)
             broke.append(arrays["broken"])
             times.append(units.time_from_model(arrays["fracture_time"], args.units, params))
@@ -106,14 +104,15 @@ def _constant_stress(args, fit: bool) -> int:
                                                             else ""))
     notes.show()
     if fit:
-        plotting.save(plotting.weibull_figure(per_P, units=args.units, title=f"{model.topology.rows}"
-                                        f"x{model.topology.cols}, horizon {config.horizon} "
-                                        "steps"), folder / "weibull.png")
+        title = (f"{model.topology.rows}x{model.topology.cols}, horizon {config.horizon} "
+                 "steps")
+        plotting.save(plotting.weibull_figure(per_P, units=args.units, title=title),
+                      folder / "weibull.png")
         if len(Ps) > 1:
             sb = result["sigma_b_of_P"]
             ci = np.asarray([c if c is not None else [np.nan, np.nan]
                              for c in sb["sigma_b_ci95"]], float)
-            plotting.save(plotting.sigma_b_figure(Ps, sb["sigma_b"], ci[:, 0], ci[:, 1], args.units),
-                       folder / "sigma_b_of_P.png")
+            plotting.save(plotting.sigma_b_figure(Ps, sb["sigma_b"], ci[:, 0], ci[:, 1],
+                                                  args.units), folder / "sigma_b_of_P.png")
     print(f"wrote {folder / io.RESULT}")
     return 0

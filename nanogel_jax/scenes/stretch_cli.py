@@ -7,8 +7,9 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import Notes, check_params, progress_bar, stretch_config, sweep_values, units_record
-from .samples import Samples, identical_groups
+from .cli import (Notes, check_params, progress_bar, stretch_config, sweep_point, sweep_values,
+                   units_record)
+from .samples import Samples
 
 
 def stretch_command(args) -> int:
@@ -41,11 +42,9 @@ def stretch_command(args) -> int:
         seeds_of[P] = seeds
         p = params.replace(P=P)
 
-        def compute(p=p, seeds=seeds, P=P):
-            state = samples.batch(model, p, seeds)
+        def pull(state, p=p, seeds=seeds, P=P):
             before = member(state, 0)
             _, rec, snaps = run_stretch(model, state, p, config, progress=bar)
-            rec["prepared_as"] = identical_groups(state)
             _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
                                seeds[0])
             frames, info = _frames(rec, snaps, before, seeds[0])
@@ -58,9 +57,8 @@ def stretch_command(args) -> int:
                                folder / f"movie_P{P:g}.gif")
             return rec
 
-        arrays, resumed = io.sweep_part(folder, f"P{P:g}", compute)
-        if resumed and bar:
-            bar.update(config.max_steps(model, float(params.speed), float(params.dt)))
+        arrays = sweep_point(folder, f"P{P:g}", samples, model, p, seeds, pull, bar,
+                             config.max_steps(model, float(params.speed), float(params.dt)))
         summaries[P] = summary_in_units(summarise(arrays), args.units, params)
         notes.add(f"P = {P:g}", arrays, seeds)
     if bar:

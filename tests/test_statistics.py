@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from nanogel_jax.analysis.statistics import mean_sem, paired
+from nanogel_jax.analysis.statistics import mean_sd, mean_sem, paired
 
 
 def test_mean_sem_of_the_finite_values():
@@ -26,3 +26,10 @@ def test_paired_difference():
     assert math.isclose(out["sem"], d.std(ddof=1) / 2, rel_tol=1e-12)
     assert math.isclose(out["z"], out["mean"] / out["sem"], rel_tol=1e-12)
     assert math.isnan(paired([1.0, 2.0], [0.5, 1.5])["z"])  # equal differences: sem 0
+
+
+def test_mean_sd_of_the_finite_values():
+    mean, sd, n = mean_sd([1.0, np.nan, 3.0, np.inf, 2.0])
+    assert (mean, sd, n) == (2.0, 1.0, 3)
+    assert mean_sd([5.0])[0] == 5.0 and math.isnan(mean_sd([5.0])[1])
+    assert math.isnan(mean_sd([np.nan])[0]) and mean_sd([np.nan])[2] == 0

@@ -14,6 +14,16 @@ import math
 import numpy as np
 
 
+def mean_sd(x) -> tuple[float, float, int]:
+    """``(mean, standard deviation, n)`` of the finite values of ``x`` (NaN where
+    undefined)."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan, 0
+    return float(np.mean(x)), float(np.std(x, ddof=1)) if x.size > 1 else math.nan, int(x.size)
+
+
 def mean_sem(x) -> tuple[float, float, int]:
     """``(mean, standard error, n)`` of the finite values of ``x`` (NaN where undefined)."""
     x = np.asarray(x, float)

@@ -11,7 +11,6 @@ where a table says sd.
 
 from __future__ import annotations
 
-import math
 import shutil
 from pathlib import Path
 
@@ -212,9 +211,8 @@ def _rate_cell(e: dict) -> str:
 
 
 def _mean_sd(x) -> list[float]:
-    """``[mean, sd]`` of every value of ``x``, sd with ``n - 1`` (NaN below two values)."""
-    x = np.asarray(x, float)
-    return [float(np.mean(x)), float(np.std(x, ddof=1)) if x.size > 1 else math.nan]
+    """``[mean, sd]`` of ``x`` (:func:`~nanogel_jax.analysis.statistics.mean_sd`)."""
+    return list(statistics.mean_sd(x)[:2])
 
 
 def _fit(f: dict) -> dict:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import io, units
+from ..analysis import statistics
 from ..cli_core import model_and_params, vars_for_manifest
 from .cli import (DEFAULT_RATES, Notes, check_params, progress_bar, stretch_config, sweep_point,
                    sweep_values, units_record)
@@ -63,10 +64,8 @@ def rate_sweep_command(args) -> int:
     curves = {}
     for P in Ps:
         e = np.asarray(eps[P], float)  # (n_rates, seeds)
-        ok = np.isfinite(e)
-        n = ok.sum(axis=1)
-        mean = np.array([np.mean(r[f]) if f.any() else np.nan for r, f in zip(e, ok)])
-        std = np.array([np.std(r[f], ddof=1) if f.sum() > 1 else np.nan for r, f in zip(e, ok)])
+        mean, std, n = np.array([statistics.mean_sd(r) for r in e]).T
+        n = n.astype(int)
         curves[P] = {"rate": rates, "fracture_strain": e, "n_fractured": n,
                      "fracture_strain_mean": mean, "fracture_strain_std": std}
     io.write_json(folder / io.RESULT, {

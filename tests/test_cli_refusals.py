@@ -7,6 +7,7 @@ import os
 import jax.monitoring
 import numpy as np
 import pytest
+from helpers import one_error_line
 
 from nanogel_jax import io
 from nanogel_jax.cli import build_parser, main
@@ -43,13 +44,6 @@ def no_compile():
     jax.monitoring.unregister_event_duration_listener(listener)
 
 
-def _one_error_line(capsys, *words):
-    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    assert len(err) == 1, err
-    for w in words:
-        assert w in err[0], err[0]
-    return err[0]
-
 
 def _contents(folder):
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
@@ -66,7 +60,7 @@ def test_folder_with_parts_but_no_manifest_is_refused(tmp_path, capsys, resume):
     before = _contents(out)
     argv = [*SCENES["stretch"], "--out", str(out)] + (["--resume"] if resume else [])
     assert main(argv) == 2
-    _one_error_line(capsys, str(out), "no run manifest", "choose another --out")
+    one_error_line(capsys, str(out), "no run manifest", "choose another --out")
     assert _contents(out) == before and not (out / io.MANIFEST).exists()
 
 
@@ -89,7 +83,7 @@ def test_damaged_part_names_the_file_and_says_to_delete_it(tmp_path, capsys, dam
     with pytest.raises(io.RunFolderError, match="delete that file"):
         io.load_part(out, "P0.8")
     assert main([*argv, "--resume"]) == 2
-    _one_error_line(capsys, str(part), "damaged", "delete that file", "--resume")
+    one_error_line(capsys, str(part), "damaged", "delete that file", "--resume")
 
 
 # --- 2, 3. every option is checked before the run folder exists ------------------------
@@ -131,7 +125,7 @@ CASES = ([(c, bad, words) for c in sorted(SCENES) for bad, words in BAD]
 def test_bad_options_are_refused_before_the_run_folder(tmp_path, capsys, command, bad, words):
     out = tmp_path / "run"
     assert main([*SCENES[command], *bad, "--out", str(out)]) == 2
-    _one_error_line(capsys, *words)
+    one_error_line(capsys, *words)
     assert not out.exists()
 
 
@@ -147,7 +141,7 @@ def test_bad_options_are_refused_before_the_run_folder(tmp_path, capsys, command
 def test_other_commands_refuse_before_the_run_folder(tmp_path, capsys, argv, words):
     out = tmp_path / "run"
     assert main([*argv, "--out", str(out)]) == 2
-    _one_error_line(capsys, *words)
+    one_error_line(capsys, *words)
     assert not out.exists()
 
 
@@ -162,7 +156,7 @@ def test_tune_target_that_is_no_curve_is_refused(tmp_path, capsys, content, word
     out = tmp_path / "run"
     assert main(["tune", "--rows", "2", "--cols", "3", "--steps", "100", "--record-every",
                  "10", "--target", str(target), "--out", str(out)]) == 2
-    _one_error_line(capsys, f"--target {target}", *words)
+    one_error_line(capsys, f"--target {target}", *words)
     assert not out.exists()
 
 
@@ -176,7 +170,7 @@ def test_trajectory_without_its_writer_is_refused_before_the_run_folder(tmp_path
     out = tmp_path / "run"
     assert main([*SCENES["stretch"], "--trajectory", "--trajectory-format", fmt,
                  "--out", str(out)]) == 2
-    _one_error_line(capsys, f"--trajectory-format {fmt}", package, "nanogel_jax[files]")
+    one_error_line(capsys, f"--trajectory-format {fmt}", package, "nanogel_jax[files]")
     assert not out.exists()
 
 
@@ -216,7 +210,7 @@ def test_a_sample_too_large_for_memory_is_refused_with_the_size_it_needs(tmp_pat
     out = tmp_path / "run"
     argv = ["stretch", "--rows", "10000", "--cols", "10", "--seeds", "1", "--out", str(out)]
     assert main(argv) == 2
-    line = _one_error_line(capsys, "a 10000x10 sample", "candidate pairs", "100000 units",
+    line = one_error_line(capsys, "a 10000x10 sample", "candidate pairs", "100000 units",
                            "GiB of memory", "8 GiB available")
     assert float(line.split("about ")[-1].split(" GiB")[0]) > 8
     assert not out.exists()
@@ -230,7 +224,7 @@ def test_out_is_a_file(tmp_path, capsys):
     f.write_text("x")
     for extra in ([], ["--resume"]):
         assert main([*SCENES["stretch"], "--out", str(f), *extra]) == 2
-        _one_error_line(capsys, str(f), "is a file")
+        one_error_line(capsys, str(f), "is a file")
     assert f.read_text() == "x"
 
 
@@ -238,7 +232,7 @@ def test_out_under_a_file(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")
     assert main([*SCENES["stretch"], "--out", str(f / "run")]) == 2
-    _one_error_line(capsys, "cannot create run folder", str(f / "run"))
+    one_error_line(capsys, "cannot create run folder", str(f / "run"))
 
 
 def test_out_that_cannot_be_created(tmp_path, capsys, monkeypatch):
@@ -248,7 +242,7 @@ def test_out_that_cannot_be_created(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(io.Path, "mkdir", refuse)
     out = tmp_path / "ro" / "run"
     assert main([*SCENES["stretch"], "--out", str(out)]) == 2
-    _one_error_line(capsys, "cannot create run folder", str(out), "Permission denied")
+    one_error_line(capsys, "cannot create run folder", str(out), "Permission denied")
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
@@ -258,7 +252,7 @@ def test_out_in_a_read_only_folder(tmp_path, capsys):
     ro.chmod(0o555)
     try:
         assert main([*SCENES["stretch"], "--out", str(ro / "run")]) == 2
-        _one_error_line(capsys, "cannot create run folder", str(ro / "run"))
+        one_error_line(capsys, "cannot create run folder", str(ro / "run"))
     finally:
         ro.chmod(0o755)
 
@@ -269,7 +263,7 @@ def test_corrupt_manifest_names_the_file(tmp_path, capsys, text):
     out.mkdir()
     (out / io.MANIFEST).write_text(text)
     assert main([*SCENES["stretch"], "--out", str(out), "--resume"]) == 2
-    _one_error_line(capsys, str(out / io.MANIFEST))
+    one_error_line(capsys, str(out / io.MANIFEST))
     assert (out / io.MANIFEST).read_text() == text
 
 

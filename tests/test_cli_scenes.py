@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from helpers import one_error_line
 
 from nanogel_jax import io
 from nanogel_jax.cli import main
@@ -11,12 +12,6 @@ TINY = ["--rows", "2", "--cols", "3", "--n-equilibrate", "50", "--no-progress"]
 WEIBULL = ["weibull", *TINY, "--P", "1.0", "--stress", "0.004", "--stress", "0.03",
            "--seeds", "2", "--horizon", "400", "--check-every", "200"]
 
-
-def _one_error_line(capsys, *words):
-    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    assert len(err) == 1, err
-    for w in words:
-        assert w in err[0], err[0]
 
 
 def test_unknown_scene_fails(capsys):
@@ -34,7 +29,7 @@ def test_unknown_scene_fails(capsys):
 def test_bad_options_fail_with_one_line_and_write_nothing(tmp_path, capsys, argv, words):
     out = tmp_path / "run"
     assert main([*argv, *TINY, "--out", str(out)]) == 2
-    _one_error_line(capsys, *words)
+    one_error_line(capsys, *words)
     assert not out.exists()
 
 
@@ -43,7 +38,7 @@ def test_resume_folder_of_another_command_fails(tmp_path, capsys):
     io.open_run_folder(out, "creep", {"x": 1})
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert main(["stretch", *TINY, "--out", str(out), "--resume"]) == 2
-    _one_error_line(capsys, "belongs to command 'creep'", "'stretch'")
+    one_error_line(capsys, "belongs to command 'creep'", "'stretch'")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
@@ -139,7 +134,7 @@ def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, 
     out = tmp_path / "run"
     io.open_run_folder(out, "stretch", older)
     assert main(["stretch", *TINY, "--out", str(out), "--resume"]) == 2
-    _one_error_line(capsys, "different options (chemistry, units)")
+    one_error_line(capsys, "different options (chemistry, units)")
 
 
 def test_fast_preset_pulls_with_euler_from_the_default_preparation(tmp_path):
@@ -200,22 +195,22 @@ def test_overwrite_clears_only_what_runs_write(tmp_path, capsys):
     stale.write_bytes(b"old")
     capsys.readouterr()
     assert main([*argv, "--out", str(out)]) == 2  # a run is never overwritten silently
-    _one_error_line(capsys, "already holds a run")
+    one_error_line(capsys, "already holds a run")
     assert main([*argv, "--out", str(out), "--overwrite"]) == 0
     assert not stale.exists() and (out / io.RESULT).exists()
     assert "overwrite" not in json.loads((out / io.MANIFEST).read_text())["options"]
     (out / io.MANIFEST).unlink()  # parts without a manifest: refused, or cleared
     capsys.readouterr()
     assert main([*argv, "--out", str(out)]) == 2
-    _one_error_line(capsys, "no run manifest")
+    one_error_line(capsys, "no run manifest")
     assert main([*argv, "--out", str(out), "--overwrite"]) == 0
     (out / "notes.docx").write_bytes(b"a user's file")
     capsys.readouterr()
     assert main([*argv, "--out", str(out), "--overwrite"]) == 2
-    _one_error_line(capsys, "notes.docx", "not cleared")
+    one_error_line(capsys, "notes.docx", "not cleared")
     assert (out / "notes.docx").exists() and (out / io.RESULT).exists()
     assert main([*argv, "--out", str(out), "--overwrite", "--resume"]) == 2
-    _one_error_line(capsys, "--overwrite and --resume exclude each other")
+    one_error_line(capsys, "--overwrite and --resume exclude each other")
 
 
 @pytest.mark.parametrize("argv", [
@@ -228,7 +223,7 @@ def test_one_shot_commands_rerun_with_overwrite(tmp_path, capsys, argv):
     first = (out / io.RESULT).read_bytes()
     capsys.readouterr()
     assert main([*argv, "--out", str(out)]) == 2
-    _one_error_line(capsys, "already holds a run")
+    one_error_line(capsys, "already holds a run")
     assert (out / io.RESULT).read_bytes() == first
     assert main([*argv, "--out", str(out), "--overwrite"]) == 0
     assert (out / io.RESULT).exists()

@@ -2,17 +2,13 @@
 
 import json
 
+from helpers import one_error_line
+
 from nanogel_jax import io
 from nanogel_jax.cli import main
 
 PREP = ["--rows", "2", "--cols", "3", "--n-equilibrate", "0", "--no-progress"]
 
-
-def _one_error_line(capsys, *words):
-    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    assert len(err) == 1, err
-    for w in words:
-        assert w in err[0], err[0]
 
 
 def _options(folder):
@@ -49,16 +45,16 @@ def test_bad_config_files_are_refused_by_name(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("speeed = 1e-3\n")
     assert main(["stretch", "--config", str(bad)]) == 2
-    _one_error_line(capsys, str(bad), "no option 'speeed'")
+    one_error_line(capsys, str(bad), "no option 'speeed'")
     bad.write_text("rows = [\n")
     assert main(["stretch", "--config", str(bad)]) == 2
-    _one_error_line(capsys, str(bad), "not valid TOML")
+    one_error_line(capsys, str(bad), "not valid TOML")
     bad.write_text("paired = 1\n")
     assert main(["stretch", "--config", str(bad)]) == 2
-    _one_error_line(capsys, "switch 'paired' takes true or false")
+    one_error_line(capsys, "switch 'paired' takes true or false")
     run = tmp_path / "run.json"
     run.write_text(json.dumps({"command": "weibull", "options": {}}))
     assert main(["stretch", "--config", str(run)]) == 2
-    _one_error_line(capsys, "is a run of nanogel weibull, not of nanogel stretch")
+    one_error_line(capsys, "is a run of nanogel weibull, not of nanogel stretch")
     assert main(["stretch", "--config", str(tmp_path / "missing.toml")]) == 2
-    _one_error_line(capsys, "missing.toml", "cannot read it")
+    one_error_line(capsys, "missing.toml", "cannot read it")

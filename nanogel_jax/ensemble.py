@@ -43,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import distributed, io, simulate
+from . import cache, distributed, io, simulate
 from . import observables as observables_lib
 from .model import Model, init_state, stack_states
 from .params import Params, validate
@@ -123,24 +123,26 @@ def estimate_memory(model: Model, params: Params, n_steps: int, record_every: in
                     sweep: tuple[str, ...] = (), dtype=None) -> MemoryEstimate:
     """Bytes per realisation and fixed bytes of the loading phase (see the module
     docstring): two compilations of one recording block, for 1 and 2 members, plus the
-    records of all ``n_steps // record_every`` blocks. Kept per model and arguments."""
+    records of all ``n_steps // record_every`` blocks. Kept per model value and arguments
+    (``cache``)."""
     one = init_state(model, 0, dtype)
-    memo = model.__dict__.setdefault("_memory_estimates", {})
-    key = (n_steps, record_every, tuple(observables), stop, tuple(sweep), str(one.positions.dtype))
-    if key in memo:
-        return memo[key]
     dtype = one.positions.dtype
-    sizes = []
-    for b in (1, 2):
-        p = batched_params(params, {k: np.full(b, getattr(params, k)) for k in sweep}, dtype)
-        sizes.append(_program_bytes(model, stack_states([one] * b), p, record_every,
-                                    record_every, tuple(observables), stop))
-    obs = observables_lib.get(tuple(observables))
-    shapes = jax.eval_shape(lambda s: {n: f(model, s, params) for n, f in obs.items()}, one)
-    record = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(shapes))
-    per = sizes[1] - sizes[0]
-    memo[key] = MemoryEstimate(per + record * (n_steps // record_every - 1), sizes[0] - per)
-    return memo[key]
+
+    def estimate():
+        sizes = []
+        for b in (1, 2):
+            p = batched_params(params, {k: np.full(b, getattr(params, k)) for k in sweep}, dtype)
+            sizes.append(_program_bytes(model, stack_states([one] * b), p, record_every,
+                                        record_every, tuple(observables), stop))
+        obs = observables_lib.get(tuple(observables))
+        shapes = jax.eval_shape(lambda s: {n: f(model, s, params) for n, f in obs.items()}, one)
+        record = sum(math.prod(x.shape) * x.dtype.itemsize
+                     for x in jax.tree_util.tree_leaves(shapes))
+        per = sizes[1] - sizes[0]
+        return MemoryEstimate(per + record * (n_steps // record_every - 1), sizes[0] - per)
+
+    key = (n_steps, record_every, tuple(observables), stop, tuple(sweep), str(dtype))
+    return cache.cached(model, "ensemble.memory", key, estimate)
 
 
 @dataclasses.dataclass

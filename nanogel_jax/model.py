@@ -4,7 +4,9 @@ r"""The static model: which terms a scene compiles, and the one-step function it
 traced): the sample :class:`~nanogel_jax.lattice.Topology`, the integrator, and
 switches that decide at trace time which terms exist (kinetics, reformation, the
 update scheme and reform law, excluded volume, the loading mode). Numbers a user may
-tune live in :class:`~nanogel_jax.params.Params` and are traced.
+tune live in :class:`~nanogel_jax.params.Params` and are traced. What is built from a
+model (its neighbour list, compiled functions, derived models) is kept by the model's
+value in :mod:`nanogel_jax.cache`, never in the model.
 
 One step of length :math:`\Delta t` (``make_step``):
 
@@ -25,14 +27,13 @@ One step of length :math:`\Delta t` (``make_step``):
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import candidates, draws, integrators, kinetics, memory, potentials
+from . import cache, candidates, draws, integrators, kinetics, memory, potentials
 from . import chemistry as chemistry_lib
 from .lattice import UNIT_DIAMETER, Topology, build_topology, initial_bonds
 from .params import Params
@@ -127,22 +128,25 @@ class Model:
     def r_keep(self) -> float:
         return self.topology.r_cut + self.skin
 
-    @functools.cached_property
+    @property
     def neighbor_fn(self):
-        return candidates.unit_neighbor_fn(self.topology.r_cut, self.skin)
+        """jax-md functions of the unit neighbour list, one object per model value (it is
+        static data of every state's list, so equal models must share it)."""
+        return cache.cached(self, "model.neighbor_fn", (), lambda: candidates.unit_neighbor_fn(
+            self.topology.r_cut, self.skin))
 
     def neighbours0(self, dtype):
         """Unit neighbour list allocated on the host from the undeformed lattice, once per
         dtype (a list built in float32 cannot serve a float64 state)."""
-        cache = self.__dict__.setdefault("_neighbours0", {})
-        key = jnp.dtype(dtype).name
-        if key not in cache:
-            cache[key] = candidates.allocate_unit_neighbours(
-                self.neighbor_fn, jnp.asarray(self.topology.positions0[:, 0, :], dtype))
-        return cache[key]
+        return cache.cached(self, "model.neighbours0", jnp.dtype(dtype).name,
+                            lambda: candidates.allocate_unit_neighbours(
+                                self.neighbor_fn,
+                                jnp.asarray(self.topology.positions0[:, 0, :], dtype)))
 
-    @functools.cached_property
+    @property
     def _edge_templates(self):
+        """Edge forces per unit stress, clamp velocities per unit speed, and the (unit,
+        node) indices of the clamped nodes (made at trace time, a few host arrays)."""
         t = self.topology
         right, left = t.right_edge, t.left_edge
         force = np.zeros(t.positions0.shape)

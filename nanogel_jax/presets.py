@@ -14,6 +14,8 @@ setting"): :data:`FAST_VALIDATION`. Every result that used it records the preset
 
 from __future__ import annotations
 
+from . import cache
+
 PRESETS = {"default": {"integrator": "rk4", "dt": 0.01},
            "fast": {"integrator": "euler", "dt": 0.04}}
 
@@ -39,8 +41,8 @@ def check_preset(name: str, integrator: str, dt) -> dict:
 
 def preparation_model(model):
     """``model`` with the default integrator (the preparation of every preset), made once
-    per model and cached, so a sweep compiles its preparation once."""
+    per model value and cached (``cache``), so a sweep compiles its preparation once."""
     rk4 = PRESETS["default"]["integrator"]
     if model.integrator == rk4:
         return model
-    return model.__dict__.setdefault("_preparation_twin", model.replace(integrator=rk4))
+    return cache.cached(model, "presets.preparation", (), lambda: model.replace(integrator=rk4))

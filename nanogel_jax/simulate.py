@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import candidates, memory, stability
+from . import cache, candidates, memory, stability
 from . import observables as observables_lib
 from .distributed import BATCH_MESH_AXIS
 from .errors import CapacityError, CapacityWarning, NonFiniteError
@@ -90,12 +90,17 @@ def batch_mesh(state: NetworkState) -> Mesh | None:
 def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, ...],
               record_events: bool, replay: bool, batched: bool, params_axes, stop: str | None,
               mesh: Mesh | None = None):
-    cache = model.__dict__.setdefault("_chunk_cache", {})
+    """The compiled chunk of a run with these arguments, built once per model value."""
     key = (n_steps, record_every, names, record_events, replay, batched, stop, mesh,
            jax.tree_util.tree_structure(params_axes), tuple(jax.tree_util.tree_leaves(
                params_axes, is_leaf=lambda x: x is None)))
-    if key in cache:
-        return cache[key]
+    return cache.cached(model, "simulate.chunk", key, lambda: _build_chunk_fn(
+        model, n_steps, record_every, names, record_events, replay, batched, params_axes,
+        stop, mesh))
+
+
+def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, batched,
+                    params_axes, stop, mesh):
     step = make_step(model, replay=replay, batch_axis=BATCH_AXIS if batched else None)
     obs = observables_lib.get(names)
     stop_fn = observables_lib.get((stop,))[stop] if stop else None
@@ -166,9 +171,7 @@ def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, .
         chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(rows, p_specs, PartitionSpec(),
                                                           rows if replay else None),
                               out_specs=rows, check_vma=False)
-    fn = jax.jit(chunk)
-    cache[key] = fn
-    return fn
+    return jax.jit(chunk)
 
 
 def _pack(out):

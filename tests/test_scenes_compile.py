@@ -52,6 +52,7 @@ def test_a_sweep_compiles_as_much_as_one_point(tmp_path):
     run compile once per command, whatever P, sigma and the seeds."""
     from jax import monitoring
 
+    from nanogel_jax import cache
     from nanogel_jax.cli import main
 
     compiles = [0]
@@ -65,6 +66,7 @@ def test_a_sweep_compiles_as_much_as_one_point(tmp_path):
             "--n-equilibrate", "20", "--seeds", "2", "--no-progress"]
 
     def programs(*sweep, out):
+        cache.clear()  # each command starts without compiled programs
         before = compiles[0]
         assert main([*base, *sweep, "--out", str(tmp_path / out)]) == 0
         return compiles[0] - before
@@ -73,5 +75,9 @@ def test_a_sweep_compiles_as_much_as_one_point(tmp_path):
     one = programs("--P", "0.8", "--stress", "0.1", out="one")
     sweep = programs("--P", "0.7", "--P", "0.8", "--P", "0.9", "--stress", "0.05",
                      "--stress", "0.1", "--stress", "0.2", out="sweep")
-    assert one > 0  # a new command builds a new model, whose programs compile once
+    assert one > 0  # a command without cached programs compiles each once
     assert sweep == one, (one, sweep)
+    # a second command of an equal model (same sample and switches) compiles nothing
+    before = compiles[0]
+    assert main([*base, "--P", "0.6", "--stress", "0.3", "--out", str(tmp_path / "again")]) == 0
+    assert compiles[0] == before

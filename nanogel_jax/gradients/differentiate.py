@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import simulate
+from .. import cache, simulate
 from ..model import Model
 from ..simulate import BATCH_AXIS
 from ..params import Params, validate
@@ -85,13 +85,6 @@ def _inputs(model, state, params, n_steps, estimator, events, record_every, chec
 
 def _theta(params: Params, wrt, dtype):
     return {n: jnp.asarray(getattr(params, n), dtype) for n in wrt}
-
-
-def _cached(model, key, build):
-    cache = model.__dict__.setdefault("_gradient_cache", {})
-    if key not in cache:
-        cache[key] = build()
-    return cache[key]
 
 
 def _grown(model, state, call, error_of, max_grow: int = 6):
@@ -173,7 +166,7 @@ def value_and_grad(
 
         return jax.jit(jax.value_and_grad(objective, has_aux=True))
 
-    fn = _cached(model, key, build)
+    fn = cache.cached(model, "gradients", key, build)
     theta = _theta(params, wrt, state.positions.dtype)
     (value, (recs, err)), grads = _grown(model, state, lambda st: fn(theta, st, params, xs,
                                                                      start), lambda out: out[0][1][1])
@@ -230,7 +223,7 @@ def jacobian(
                             axis_name=BATCH_AXIS)
         return jax.jit(both)
 
-    fn = _cached(model, key, build)
+    fn = cache.cached(model, "gradients", key, build)
     theta = _theta(params, wrt, state.positions.dtype)
     recs, jac, err = _grown(model, state, lambda st: fn(theta, st, params, xs, start),
                             lambda out: out[2])

@@ -13,12 +13,13 @@ Usage: ``python benchmarks/scenes.py [--rows 8 --cols 10 --seeds 8] [--out ...js
   points of its sweep (two P, two stresses, two speeds), each point ``--seeds``
   realisations; its sample-steps count the preparation's and the loading's steps of
   every realisation that ran (a stretch stops when all of a batch have fractured, so
-  its steps are read from the records). Its wall time includes compilation: the first
-  point of a command compiles, the second should not (``compiles`` counts the XLA
-  programs of the whole command).
+  its steps are read from the records). Each command runs twice: ``cold``, the first
+  time in the process, compiles its programs (``compiles`` counts them); ``warm``, the
+  same command again, finds them compiled (an equal model shares them,
+  ``nanogel_jax/cache.py``), as every later command of a session or notebook does.
 
-The ratio delivered/engine is the share of the engine a user gets. Nothing here is
-asserted; the figures are written to ``benchmarks/results/scenes.json``.
+The ratio delivered/engine is the share of the engine a user gets, warm (and cold).
+Nothing here is asserted; the figures are written to ``benchmarks/results/scenes.json``.
 """
 
 from __future__ import annotations
@@ -85,8 +86,15 @@ def engine(rows, cols, seeds, speed, record_every, n_steps) -> dict:
             "sample_steps_per_s": seeds * n_steps / best}
 
 
-def scene(argv, counter) -> tuple[float, dict, int]:
-    """``(wall s, result.json, compiles)`` of one command run into a fresh folder."""
+def scene(argv, counter) -> tuple[float, float, dict, int]:
+    """``(cold wall s, warm wall s, result.json, compiles of the cold run)`` of a command
+    run twice, each time into a fresh folder."""
+    cold, result, n = _once(argv, counter)
+    warm, _, _ = _once(argv, counter)
+    return cold, warm, result, n
+
+
+def _once(argv, counter) -> tuple[float, dict, int]:
     with tempfile.TemporaryDirectory() as tmp:
         with counter:
             t = time.perf_counter()
@@ -125,37 +133,44 @@ def main_(argv=None) -> int:
                   config.max_steps(model, speed, float(params.dt)))
     rows["engine (ng.run)"] = {**base, "compiles": None}
 
-    wall, r, n = scene(["stretch", *sample, *pull, "--P", "0.8", "--P", "1.0", "--speed",
+    cold, wall, r, n = scene(["stretch", *sample, *pull, "--P", "0.8", "--P", "1.0", "--speed",
                         str(args.speed)], counter)
     steps = sum(args.seeds * (n_eq + len(s["strain"]) * r["record_every_steps"])
                 for s in r["per_P"].values())
-    rows["stretch (2 P)"] = {"wall_s": wall, "sample_steps": steps, "compiles": n}
+    rows["stretch (2 P)"] = {"wall_s": wall, "cold_wall_s": cold, "sample_steps": steps,
+                             "compiles": n}
 
-    wall, r, n = scene(["weibull", *sample, "--P", "0.8", "--stress", "0.6", "--stress",
+    cold, wall, r, n = scene(["weibull", *sample, "--P", "0.8", "--stress", "0.6", "--stress",
                         "0.66", "--horizon", str(args.horizon)], counter)
-    rows["weibull (2 stresses)"] = {"wall_s": wall, "compiles": n,
+    rows["weibull (2 stresses)"] = {"wall_s": wall, "cold_wall_s": cold, "compiles": n,
                                     "sample_steps": 2 * args.seeds * (n_eq + args.horizon)}
 
     speeds = (args.speed, 2 * args.speed)
-    wall, r, n = scene(["rate-sweep", *sample, *pull, "--P", "0.8",
+    cold, wall, r, n = scene(["rate-sweep", *sample, *pull, "--P", "0.8",
                         *[w for v in speeds for w in ("--speed", str(v))]], counter)
     steps = sum(args.seeds * (n_eq + config.max_steps(
         model, speed_to_model(v, "bond", params), float(params.dt))) for v in speeds)
-    rows["rate-sweep (2 speeds)"] = {"wall_s": wall, "compiles": n, "sample_steps": steps,
+    rows["rate-sweep (2 speeds)"] = {"wall_s": wall, "cold_wall_s": cold, "compiles": n,
+                                     "sample_steps": steps,
                                      "note": "steps counted to max_strain (an upper "
                                      "bound: a speed stops when all fractured)"}
 
     for name, row in rows.items():
         row["sample_steps_per_s"] = row["sample_steps"] / row["wall_s"]
         row["ratio_to_engine"] = row["sample_steps_per_s"] / base["sample_steps_per_s"]
+        if "cold_wall_s" in row:
+            row["cold_ratio_to_engine"] = (row["sample_steps"] / row["cold_wall_s"]
+                                           / base["sample_steps_per_s"])
     print(f"{args.rows}x{args.cols}, {args.seeds} realisations per point, RK4 dt = "
           f"{float(params.dt):g} float32, V = {args.speed:g} d/tau_bond, load "
           f"{os.getloadavg()[0]:.1f}")
-    print(f"{'':24s} {'wall s':>8s} {'sample-steps':>13s} {'per s':>9s} {'/ engine':>9s}"
-          f" {'compiles':>9s}")
+    print(f"{'':24s} {'warm s':>8s} {'sample-steps':>13s} {'per s':>9s} {'/ engine':>9s}"
+          f" {'cold s':>8s} {'/ engine':>9s} {'compiles':>9s}")
     for name, row in rows.items():
+        cold = (f"{row['cold_wall_s']:8.1f} {row['cold_ratio_to_engine']:9.2f}"
+                if "cold_wall_s" in row else f"{'':8s} {'':9s}")
         print(f"{name:24s} {row['wall_s']:8.1f} {row['sample_steps']:13d} "
-              f"{row['sample_steps_per_s']:9.0f} {row['ratio_to_engine']:9.2f} "
+              f"{row['sample_steps_per_s']:9.0f} {row['ratio_to_engine']:9.2f} {cold} "
               f"{'' if row['compiles'] is None else row['compiles']:>9}")
     out = {"machine": machine(), "load_1min": os.getloadavg()[0],
            "sample": f"{args.rows}x{args.cols}", "seeds_per_point": args.seeds,

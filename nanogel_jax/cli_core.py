@@ -213,6 +213,7 @@ def _draw(args) -> int:
 # and refuses any other.
 IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra", "preset": "default",
                     "trajectory": False, "trajectory_format": "extxyz", "movie": False,
+                    "frame_every": 5,
                     "from_file": None}
 
 

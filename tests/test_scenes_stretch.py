@@ -189,3 +189,21 @@ def test_the_peak_stress_is_read_before_the_fracture():
     peak, i = peak_before_fracture(records)
     np.testing.assert_array_equal(peak, [0.3, 0.5, 0.2])
     np.testing.assert_array_equal(i, [1, 3, 0])
+
+
+def test_the_records_do_not_depend_on_the_chunk_length():
+    """--frame-every sets the chunk of the pull (frames, progress, early stop): every
+    record and the fracture strains are the same bit for bit whatever its length."""
+    from test_scenes_fracture import _batch
+
+    model = ng.make_model(2, 3, loading="velocity")
+    params = ng.Params(P=0.8, speed=1e-2)
+    state = _batch(model, params, [0, 1])
+    runs = [run_stretch(model, state, params, Stretch(max_strain=0.2, chunk_records=k))
+            for k in (2, 5)]
+    (_, a, snaps_a), (_, b, snaps_b) = runs
+    assert len(snaps_a) > len(snaps_b)  # more frames with shorter chunks
+    n = min(a["strain"].shape[1], b["strain"].shape[1])
+    for key in ("strain", "stress", "n_total", "n_labile"):
+        np.testing.assert_array_equal(a[key][:, :n], b[key][:, :n], key)
+    np.testing.assert_array_equal(a["fracture_strain"], b["fracture_strain"])

@@ -114,10 +114,11 @@ def stretch_config(args):
 
     try:
         return Stretch(max_strain=args.max_strain, record_strain=args.record_strain,
-                       confirm_strain=args.confirm_strain)
+                       confirm_strain=args.confirm_strain,
+                       chunk_records=getattr(args, "frame_every", Stretch.chunk_records))
     except ValueError as exc:
-        message = str(exc)
-        for name in ("max_strain", "record_strain", "confirm_strain"):
+        message = str(exc).replace("chunk_records", "frame_every")
+        for name in ("max_strain", "record_strain", "confirm_strain", "frame_every"):
             message = message.replace(name, "--" + name.replace("_", "-"))
         raise ValueError(message) from None
 
@@ -183,6 +184,7 @@ def _stretch_options(p: argparse.ArgumentParser) -> None:
 def register(sub) -> None:
     from ..cli import Formatter, command_help
     from .creep import Creep
+    from .stretch import Stretch
     from .rate_cli import rate_sweep_command
     from .stress_cli import creep_command, weibull_command
     from .stretch_cli import stretch_command
@@ -204,6 +206,10 @@ def register(sub) -> None:
                    "themselves (intra, stable, labile)")
     g.add_argument("--movie", action="store_true",
                    help="write its frames as an animated GIF, movie_P<P>.gif")
+    g.add_argument("--frame-every", type=int, default=Stretch.chunk_records,
+                   help="records between frames (the pull runs in chunks of this many "
+                   "records: also the granularity of its progress and of its stop once "
+                   "all have fractured; the numbers of every record do not depend on it)")
     p.set_defaults(func=stretch_command, speed=DEFAULT_SPEED)
 
     d = Creep()

@@ -6,6 +6,11 @@ class CapacityWarning(UserWarning):
     """A fixed capacity overflowed inside the compiled loop and was grown on the host."""
 
 
+class CutOffWarning(UserWarning):
+    """The traced cut-off (``Params.r_cut``) reaches beyond the pairs the static model
+    lists (its topology's cut-off plus the skin): the pairs in between never form."""
+
+
 class CapacityError(RuntimeError):
     """A capacity kept overflowing where growing it cannot help; the message names the
     likely cause."""

@@ -33,7 +33,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from . import cache, candidates, memory, stability
 from . import observables as observables_lib
 from .distributed import BATCH_MESH_AXIS
-from .errors import CapacityError, CapacityWarning, NonFiniteError
+from .errors import CapacityError, CapacityWarning, CutOffWarning, NonFiniteError
 from .model import Model, make_step
 from .params import Params, validate
 from .state import (
@@ -250,6 +250,22 @@ def check_state(model: Model, state: NetworkState) -> None:
         )
 
 
+def _check_cut_off(model: Model, params: Params) -> None:
+    """Warn when the traced cut-off ``params.r_cut`` reaches beyond the pairs the static
+    model lists (``model.r_keep`` = its topology's r_cut + skin): pairs in between feel
+    forces and break but can never become candidates, so they never form. (Without
+    formation, ``kinetics`` or ``reform`` off, the two may differ freely.)"""
+    if not (model.kinetics and model.reform):
+        return
+    r_cut = float(np.max(np.asarray(params.r_cut)))
+    if r_cut > model.r_keep + 1e-12:
+        warnings.warn(f"params.r_cut = {r_cut:g} reaches beyond the pairs this model lists "
+                      f"(its cut-off {model.topology.r_cut:g} + skin {model.skin:g} = "
+                      f"{model.r_keep:g}): pairs farther apart than {model.r_keep:g} never "
+                      "form; make the model with make_model(..., r_cut=params.r_cut) for "
+                      "one cut-off (the command line sets both)", CutOffWarning, stacklevel=3)
+
+
 def run(
     model: Model,
     state: NetworkState,
@@ -290,6 +306,7 @@ def run(
     """
     check_state(model, state)
     validate(params, batch=int(np.shape(state.step)[0]) if np.ndim(state.step) == 1 else None)
+    _check_cut_off(model, params)
     state_bytes = sum(math.prod(np.shape(x)) * np.dtype(x.dtype).itemsize
                       for x in jax.tree_util.tree_leaves(state))
     memory.check_fits(f"a compiled run of this state ({state_bytes / 2**20:.3g} MiB; "

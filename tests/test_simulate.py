@@ -279,3 +279,20 @@ def test_displacement_triggered_refresh_keeps_every_pair_within_r_cut_in_the_tab
     trigger never checked, pairs that came into range are missing."""
     assert _missing_pairs_along_a_pull(1) == [0] * 5
     assert sum(_missing_pairs_along_a_pull(10**6)) > 0
+
+
+def test_a_traced_cut_off_beyond_the_listed_pairs_warns():
+    """Params.r_cut beyond the model's listed pairs (its r_cut + skin): pairs in between
+    never form, and the run says so; one cut-off, or no formation, is quiet."""
+    import warnings
+
+    from nanogel_jax.errors import CutOffWarning
+
+    model = ng.make_model(2, 3, r_cut=1.5)  # lists pairs to 1.5 + 0.2
+    state = ng.init_state(model, 0)
+    with pytest.warns(CutOffWarning, match="r_cut = 2 reaches beyond .* = 1.7"):
+        ng.run(model, state, ng.Params(r_cut=2.0), 5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CutOffWarning)
+        ng.run(model, state, ng.Params(r_cut=1.5), 5)
+        ng.run(model.replace(reform=False), state, ng.Params(r_cut=2.0), 5)

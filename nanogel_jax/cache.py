@@ -23,6 +23,11 @@ into the model.
 
 At most :data:`MAX_ENTRIES` entries are kept: the least recently used beyond that are
 dropped (and rebuilt, i.e. recompiled, if asked for again); :func:`clear` drops all.
+The bound is small on purpose: a compiled XLA CPU program holds its code in several
+hundred memory mappings (about 630 for the run of a 2x3 sample, measured), and a
+process may hold at most ``vm.max_map_count`` (65530 by default on Linux) before the
+compiler fails, so a session that kept every program of a hundred models would crash.
+A sweep uses a handful of entries; 32 keep the programs of several samples at once.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-MAX_ENTRIES = 256
+MAX_ENTRIES = 32
 
 _ENTRIES: collections.OrderedDict = collections.OrderedDict()
 

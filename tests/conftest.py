@@ -5,6 +5,17 @@ import jax
 import pytest
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _fresh_programs():
+    """Each test module starts without the compiled programs of the others (they would
+    stay in nanogel_jax.cache, holding their memory maps, for the whole session)."""
+    from nanogel_jax import cache
+
+    cache.clear()
+    yield
+    cache.clear()
+
+
 @pytest.fixture
 def x64():
     """Run the test in float64 (jax_enable_x64), restoring the default afterwards."""

@@ -22,7 +22,13 @@ def _crossings(r0, recorded, r_cut):
     return int(np.sum(both & ((r[1:] < r_cut) != (r[:-1] < r_cut))))
 
 
+# The initial bonds are cut at 1.5 on purpose while the forces reach r_c = 2: the
+# CutOffWarning saying so is expected.
+TWO_CUT_OFFS = pytest.mark.filterwarnings("ignore::nanogel_jax.errors.CutOffWarning")
+
+
 @pytest.mark.slow  # ~2-4 min on 2 shared cores: two float64 compilations of a 5x10 RK4 step
+@TWO_CUT_OFFS
 def test_pathwise_matches_central_differences_under_replay(x64):
     """5x10, float64, 2000 RK4 steps with labile bonds breaking and reforming, no
     once-bonded pair crossing r_c (verified): d(final energy)/d(kappa, kappa_inter,
@@ -55,6 +61,7 @@ def test_pathwise_matches_central_differences_under_replay(x64):
         assert abs(grads[name] - fd) <= 1e-5 * abs(fd), (name, grads[name], fd)
 
 
+@TWO_CUT_OFFS
 def test_pathwise_small_replay_matches_central_differences(x64):
     """The same check on a 2x3 sample over 300 steps (the default-suite version)."""
     model = ng.make_model(2, 3, r_cut=1.5, slot_capacity=256)

@@ -81,6 +81,7 @@ def test_all_stable_sample_never_gains_a_bond():
     assert gained["any"][0] > 0, gained
 
 
+@pytest.mark.slow  # 25-50 s on 2 cores
 def test_refreshed_pair_chemistry_is_the_same_however_run():
     """The type of every pair the refresh inserts is the draw of the pair itself: the same
     in a single run, a batch, a chunked run and a run resumed from its saved state."""
@@ -110,6 +111,7 @@ def simulate_state_roundtrip(state):
     return jax.tree_util.tree_map(jnp.asarray, ng.state.to_numpy(state))
 
 
+@pytest.mark.slow  # 25-50 s on 2 cores
 def test_any_reading_reproduces_pinned_numbers(x64):
     """chemistry="any" gives, bit for bit, the numbers the engine gave before the per-pair
     chemistry existed (tests/data/any_chemistry_reference.json): a 5x10 stretch to

@@ -137,6 +137,7 @@ def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, 
     one_error_line(capsys, "different options (chemistry, units)")
 
 
+@pytest.mark.slow  # 25-50 s on 2 cores
 def test_fast_preset_pulls_with_euler_from_the_default_preparation(tmp_path):
     """--preset fast: the pull runs explicit Euler at dt = 0.04, the preparation RK4 at
     dt = 0.01, so the pull starts from the very network a default pull of the seed starts

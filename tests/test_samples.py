@@ -83,6 +83,7 @@ def test_files_without_a_preparation_record_or_missing_are_refused(tmp_path, cap
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow  # 25-50 s on 2 cores
 def test_the_preparation_is_stated_at_the_dt_it_ran_with(tmp_path):
     """A smaller --dt shortens the preparation in tau (the fast preset prepares at the
     default dt); result.json says so."""

@@ -191,6 +191,7 @@ def test_the_peak_stress_is_read_before_the_fracture():
     np.testing.assert_array_equal(i, [1, 3, 0])
 
 
+@pytest.mark.slow  # 25-50 s on 2 cores
 def test_the_records_do_not_depend_on_the_chunk_length():
     """--frame-every sets the chunk of the pull (frames, progress, early stop): every
     record and the fracture strains are the same bit for bit whatever its length."""

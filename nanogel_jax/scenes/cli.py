@@ -21,7 +21,7 @@ import argparse
 
 from .. import units
 from ..cli_core import add_model_options
-from .samples import N_EQUILIBRATE_HELP, from_option, identical_groups, independence_note
+from .samples import add_realisation_options, from_option, identical_groups, independence_note
 
 # Defaults are stated in the reading of --units, by default "bond" (docs/model.md, Units:
 # V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond = kappa/6).
@@ -143,12 +143,8 @@ def add_scene_options(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds:
             start_from: bool = True) -> None:
     add_model_options(p, sweep=sweep, sweep_defaults=sweep_defaults, preset=preset)
     g = p.add_argument_group("realisations and run folder")
-    g.add_argument("--seeds", type=int, default=seeds,
-                   help="independent realisations per point (own preparation and notch)")
-    g.add_argument("--seed0", type=int, default=0, help="first seed")
-    g.add_argument("--n-equilibrate", type=int, default=None, help=N_EQUILIBRATE_HELP)
-    g.add_argument("--notch", choices=("auto", "on", "off"), default="auto",
-                   help="notch the bottom row (auto: samples of more than 50 units)")
+    add_realisation_options(g, seeds, "independent realisations per point (own "
+                            "preparation and notch)")
     if start_from:
         from_option(g)
     g.add_argument("--out", default=None, help="run folder (default runs/<command>)")

@@ -57,9 +57,22 @@ def check_seeds(args) -> list[int]:
     return list(range(args.seeds))
 
 
+NOTCH = {"auto": None, "on": True, "off": False}
+
+
+def add_realisation_options(group, seeds: int, seeds_help: str) -> None:
+    """``--seeds``, ``--seed0``, ``--n-equilibrate`` and ``--notch``: the realisations a
+    command prepares."""
+    group.add_argument("--seeds", type=int, default=seeds, help=seeds_help)
+    group.add_argument("--seed0", type=int, default=0, help="first seed")
+    group.add_argument("--n-equilibrate", type=int, default=None, help=N_EQUILIBRATE_HELP)
+    group.add_argument("--notch", choices=tuple(NOTCH), default="auto",
+                       help="notch the bottom row (auto: samples of more than 50 units)")
+
+
 def notch_option(args) -> bool | None:
     """``--notch``: ``None`` (auto: the sample's default), ``True`` or ``False``."""
-    return {"auto": None, "on": True, "off": False}[args.notch]
+    return NOTCH[args.notch]
 
 
 def identical_groups(state) -> np.ndarray:
@@ -142,7 +155,8 @@ class Samples:
             dt = PRESETS["default"]["dt"]  # every preset prepares with the default
         steps = options["n_equilibrate"]
         steps = default_equilibration_steps(model) if steps is None else steps
-        notch = {"auto": default_notch(model), "on": True, "off": False}[options["notch"]]
+        notch = NOTCH[options["notch"]]
+        notch = default_notch(model) if notch is None else notch
         out = {"n_equilibrate_steps": int(steps), "dt": float(dt),
                "duration_tau": float(steps * dt), "notch": notch}
         if self.record is not None:
@@ -231,12 +245,7 @@ def register(sub) -> None:
     p = sub.add_parser("prepare", formatter_class=Formatter, help=command_help("prepare"))
     add_model_options(p)
     g = p.add_argument_group("realisations and file")
-    g.add_argument("--seeds", type=int, default=8, help="realisations (own preparation and "
-                   "notch each)")
-    g.add_argument("--seed0", type=int, default=0, help="first seed")
-    g.add_argument("--n-equilibrate", type=int, default=None, help=N_EQUILIBRATE_HELP)
-    g.add_argument("--notch", choices=("auto", "on", "off"), default="auto",
-                   help="notch the bottom row (auto: samples of more than 50 units)")
+    add_realisation_options(g, 8, "realisations (own preparation and notch each)")
     g.add_argument("--out", required=True, help="state file to write (.npz)")
     g.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.set_defaults(func=_prepare)

@@ -244,24 +244,28 @@ def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notc
     comes within :math:`r_c` only after one of its nodes moved more than
     :math:`\text{skin}/2`, so until then the candidate set is complete and the refresh
     would change nothing a bond can form on. Checked where ``allowed`` (a scalar bool,
-    ``step % refresh_every == 0``); under ``vmap`` with ``batch_axis`` the batch
-    refreshes together when any member has moved (one branch, not a select). A
-    ``frozen`` realisation (stopped or failed) keeps its table. ``labile_of``: as in
-    :func:`refresh`.
+    ``step % refresh_every == 0``); under ``vmap`` with ``batch_axis`` the refresh runs
+    for the batch when any member has moved (one branch, not a select), and a member
+    takes its new table only when it has moved itself, so a realisation refreshes at
+    the steps it would alone and its numbers do not depend on the members it is
+    batched with. A ``frozen`` realisation (stopped or failed) keeps its table.
+    ``labile_of``: as in :func:`refresh`.
 
     Returns ``(bonds, neighbours, refreshed_at, error_bits)``.
     """
     d = jax.lax.stop_gradient(positions - refreshed_at)
     # any(), not max(): a batched max-reduce is a separate library kernel on the CPU.
-    moved = jnp.any(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] > (0.5 * skin) ** 2)
+    own = jnp.any(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] > (0.5 * skin) ** 2)
+    moved = own
     if batch_axis is not None:
-        moved = jax.lax.psum(moved.astype(jnp.int32), batch_axis) > 0
+        moved = jax.lax.psum(own.astype(jnp.int32), batch_axis) > 0
+    keeps = frozen | ~own
 
     def do_refresh(args):
         b, n, err = refresh(args[0], args[1], positions, notch, r_keep, labile_of)
-        new = jax.tree_util.tree_map(lambda o, x: jnp.where(frozen, o, x), args,
+        new = jax.tree_util.tree_map(lambda o, x: jnp.where(keeps, o, x), args,
                                      (b, n, positions))
-        return (*new, jnp.where(frozen, 0, err).astype(jnp.int32))
+        return (*new, jnp.where(keeps, 0, err).astype(jnp.int32))
 
     def keep(args):
         return (*args, jnp.int32(0))

@@ -78,6 +78,23 @@ def test_batched_equals_single(small):
                                    rtol=1e-5, atol=1e-5)
 
 
+def test_a_member_refreshes_when_it_moves_whatever_its_batchmates_do(small):
+    """A realisation batched with a faster-moving one (which triggers the candidate
+    refresh of the batch) ends bit for bit where it ends batched alone: it takes a new
+    table only when it has moved skin/2 itself."""
+    model, params, state = small
+    other = ng.init_state(model, 2)
+    pair = params.replace(stress=jnp.asarray([0.02, 0.3]))
+    together, _ = ng.run(model, ng.stack_states([state, other]), pair, 400)
+    alone, _ = ng.run(model, ng.stack_states([state]), params.replace(
+        stress=jnp.asarray([0.02])), 400)
+    first = jax.tree_util.tree_map(lambda x: x[:1], together)
+    # the batchmate refreshed at other steps than the member: otherwise this proves nothing
+    assert not np.array_equal(np.asarray(together.refreshed_at[1]),
+                              np.asarray(together.refreshed_at[0]))
+    assert _leaves_equal(first, alone)
+
+
 def test_no_recompilation_when_parameters_change(small):
     model, params, state = small
     ng.run(model, state, params, 100, observables=OBS)

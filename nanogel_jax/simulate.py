@@ -210,6 +210,34 @@ def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
     return state.replace(bonds=bonds, neighbours=neighbours)
 
 
+def fit_capacities(model: Model, state: NetworkState, capacities: tuple[int, int, int]):
+    """``state`` (one realisation or a batch) padded to ``capacities`` (slots, incident
+    entries per node, unit neighbours), each at least its own: empty slots, zero-signed
+    incident entries and the list's fill index add nothing to any force or draw, so the
+    numbers of a run do not change (realisations of one batch need one shape)."""
+    C, M, K = (max(a, b) for a, b in zip(capacities, _capacities(state)))
+    bonds, neighbours = state.bonds, state.neighbours
+    batch = state.step.shape
+    if C > bonds.capacity:
+        pad = [(0, 0)] * len(batch) + [(0, C - bonds.capacity)]
+        bonds = bonds.replace(**{f: jnp.pad(getattr(bonds, f), pad) for f in (
+            "i", "j", "occupied", "weight", "labile", "bonded", "rank_i", "rank_j")})
+    if (C, M) != (state.bonds.capacity, state.bonds.incident_capacity):
+        fn = lambda b: candidates.incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1], M)
+        for _ in batch:
+            fn = jax.vmap(fn)
+        inc, sign, ri, rj, _ = fn(bonds)
+        bonds = bonds.replace(incident=inc, incident_sign=sign.astype(bonds.weight.dtype),
+                              rank_i=ri, rank_j=rj)
+    if K > neighbours.idx.shape[-1]:
+        pad = [(0, 0)] * (neighbours.idx.ndim - 1) + [(0, K - neighbours.idx.shape[-1])]
+        neighbours = dataclasses.replace(
+            neighbours, idx=jnp.pad(neighbours.idx, pad,
+                                    constant_values=model.topology.n_units),
+            max_occupancy=K)
+    return state.replace(bonds=bonds, neighbours=neighbours)
+
+
 def _diverging_dt(model: Model, params: Params) -> str | None:
     """Why a run whose capacity overflowed diverges, if its ``dt`` is at or beyond the
     integrator's stability limit (``stability``); ``None`` otherwise or when traced."""

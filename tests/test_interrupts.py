@@ -12,7 +12,7 @@ import pytest
 
 SWEEP = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40000", "--check-every",
          "1000", "--n-equilibrate", "20", "--seeds", "2", "--P", "0.8", "--stress", "0.05",
-         "--stress", "0.06", "--stress", "0.07", "--no-progress"]
+         "--stress", "0.06", "--stress", "0.07", "--batch-size", "2", "--no-progress"]
 
 
 # A test run started in the background of a shell inherits SIGINT ignored (and Python then

@@ -49,7 +49,9 @@ def test_reform_off_compiles_no_candidate_refresh_and_free_compiles_no_clamp():
 def test_a_sweep_compiles_as_much_as_one_point(tmp_path):
     """`nanogel weibull` over 3 P x 3 stresses x 2 seeds compiles the same number of XLA
     programs as over 1 P x 1 stress x 2 seeds: the preparation and the constant-stress
-    run compile once per command, whatever P, sigma and the seeds."""
+    run compile once per command and batch shape, whatever P, sigma and the seeds (the
+    18 realisations of the sweep go through one batch of 2, a finished row taking the
+    next waiting realisation)."""
     from jax import monitoring
 
     from nanogel_jax import cache
@@ -63,7 +65,7 @@ def test_a_sweep_compiles_as_much_as_one_point(tmp_path):
 
     monitoring.register_event_duration_secs_listener(count)
     base = ["weibull", "--rows", "2", "--cols", "3", "--horizon", "40", "--check-every", "20",
-            "--n-equilibrate", "20", "--seeds", "2", "--no-progress"]
+            "--n-equilibrate", "20", "--seeds", "2", "--batch-size", "2", "--no-progress"]
 
     def programs(*sweep, out):
         cache.clear()  # each command starts without compiled programs

@@ -54,3 +54,29 @@ def test_cut_sample_fractures_at_first_check():
     np.testing.assert_allclose(out["fracture_time"], config.check_every * params.dt)
     held = run_creep(model, state, params, config)  # the uncut control holds
     assert not held["broken"].any()
+
+
+def test_a_sweep_through_one_refilled_batch_gives_the_numbers_of_a_batch_per_point():
+    """Every (stress, seed) of a sweep through one batch of 3 rows, a fractured member's
+    row taken by the next, breaks at the step it breaks at when its point runs as one
+    batch: bit for bit, although members enter the batch at different chunks and beside
+    other stresses."""
+    from nanogel_jax.scenes.creep import creep_sweep
+    from nanogel_jax.scenes.samples import network_digests
+
+    model = ng.make_model(2, 3, loading="stress")
+    params = ng.Params(P=0.5)
+    config = Creep(horizon=1500, check_every=100, chunk_checks=3)
+    stresses, seeds = [0.02, 0.2, 0.4], [5, 6]
+    expected = []
+    for sigma in stresses:
+        p = params.replace(stress=sigma)
+        expected.append(run_creep(model, _batch(model, p, seeds), p, config)["fracture_step"])
+    values = {"stress": np.repeat(stresses, len(seeds))}
+    member_seeds = np.tile(seeds, len(stresses))
+    out = creep_sweep(model, params, values,
+                      lambda rows, p: _batch(model, p, member_seeds[rows].tolist()),
+                      network_digests, config, batch_size=3)
+    steps = np.asarray(expected).ravel()
+    assert len(set(steps.tolist())) >= 3  # members finish at different chunks: refills
+    np.testing.assert_array_equal(out["fracture_step"], steps)

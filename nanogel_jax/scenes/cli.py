@@ -32,6 +32,9 @@ DEFAULT_SPEED = 1e-3
 # probe of the 8x10 sample (P = 0.8, horizon 1e4 steps) broke none of 2 at 0.07 kappa and
 # both at 0.10 kappa (docs/scenes.md).
 DEFAULT_STRESSES = (0.30, 0.36, 0.42, 0.48, 0.54, 0.60, 0.66, 0.72, 0.78, 0.84)
+# Realisations of `nanogel creep` / `weibull` run together: on a 2-core CPU a batch of 32
+# 12x15 samples gives about twice the per-sample throughput of one (docs/performance.md).
+DEFAULT_BATCH = 32
 # Speeds of `nanogel rate-sweep`: the publication's range, 1e-4 .. 1e-2 d/tau_bond.
 DEFAULT_RATES = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
 
@@ -219,6 +222,10 @@ def register(sub) -> None:
                        help="steps under load per realisation")
         g.add_argument("--check-every", type=int, default=d.check_every,
                        help="steps between fracture checks")
+        g.add_argument("--batch-size", type=int, default=DEFAULT_BATCH,
+                       help="realisations run together: the realisations of every P and "
+                       "stress go through one batch of this many, a fractured one's place "
+                       "taken by the next (the numbers do not depend on it)")
         p.set_defaults(func=func)
         p.description = (f"stress values default to {list(DEFAULT_STRESSES)} (sigma = "
                          "applied edge force / H0, units kappa_bond, or kappa with --units "

@@ -72,3 +72,28 @@ def run_creep(model: Model, state, params: Params, config: Creep = Creep(),
     broken = np.asarray(state.stopped)
     return {"broken": broken, "fracture_step": np.where(broken, step, -1),
             "fracture_time": np.where(broken, step * float(params.dt), np.nan)}
+
+
+def creep_sweep(model: Model, params: Params, values: dict[str, np.ndarray], prepare_rows,
+                digest, config: Creep = Creep(), batch_size: int = 32, out=None,
+                progress=False) -> dict[str, np.ndarray]:
+    """Hold every member of a sweep at its own ``stress`` (and P, ...: ``values``, one
+    entry per member) for ``config.horizon`` steps, ``batch_size`` at a time through one
+    batch whose finished rows take waiting members (:func:`nanogel_jax.stream.stream`;
+    ``prepare_rows`` and ``digest`` as there).
+
+    Returns, per member, what :func:`run_creep` returns for a batch, and ``"digest"``.
+    """
+    if model.loading != "stress":
+        raise ValueError(f"the creep scene needs model.loading='stress', got {model.loading!r}")
+    from ..stream import chunk_length, stream
+
+    done = stream(model, params, values, prepare_rows, digest, n_steps=config.horizon,
+                  chunk_steps=chunk_length(config.horizon, config.check_every,
+                                           config.chunk_checks),
+                  record_every=config.check_every, batch_size=batch_size, stop="fractured",
+                  out=out, progress=progress)
+    broken = done.stopped
+    return {"broken": broken, "fracture_step": np.where(broken, done.stop_step, -1),
+            "fracture_time": np.where(broken, done.stop_step * float(params.dt), np.nan),
+            "digest": done.digest}

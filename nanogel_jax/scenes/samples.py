@@ -75,16 +75,29 @@ def notch_option(args) -> bool | None:
     return NOTCH[args.notch]
 
 
+def network_digests(state) -> np.ndarray:
+    """For each member of a batched state, a digest of its network (positions, bond
+    slots, weights and types): equal digests, identical networks."""
+    import hashlib
+
+    b = state.bonds
+    rows = [np.asarray(x).reshape(np.shape(state.step)[0], -1)
+            for x in (state.positions, b.i, b.j, b.occupied, b.labile, b.weight)]
+    return np.asarray([hashlib.sha256(b"".join(r[m].tobytes() for r in rows)).hexdigest()
+                       for m in range(len(rows[0]))])
+
+
+def groups_of(digests) -> np.ndarray:
+    """For each member, the first member with its digest (:func:`network_digests`)."""
+    first: dict[str, int] = {}
+    return np.asarray([first.setdefault(str(k), m) for m, k in enumerate(digests)])
+
+
 def identical_groups(state) -> np.ndarray:
     """For each member of a batched state, the first member whose prepared network is
     identical to it (the same positions, bond slots, weights and types); ``arange(B)``
     when all differ."""
-    b = state.bonds
-    rows = [np.asarray(x).reshape(np.shape(state.step)[0], -1)
-            for x in (state.positions, b.i, b.j, b.occupied, b.labile, b.weight)]
-    keys = [b"".join(r[m].tobytes() for r in rows) for m in range(len(rows[0]))]
-    first: dict[bytes, int] = {}
-    return np.asarray([first.setdefault(k, m) for m, k in enumerate(keys)])
+    return groups_of(network_digests(state))
 
 
 def independence_note(groups, seeds) -> str | None:
@@ -170,10 +183,15 @@ class Samples:
                 f"{p['duration_tau']:g} tau unloaded, notch {'on' if p['notch'] else 'off'}"
                 + (f", from {p['from_file']}" if "from_file" in p else ""))
 
-    def batch(self, model, params, seeds):
-        """The prepared realisations ``seeds`` (P may be per member)."""
+    def batch(self, model, params, seeds, offsets=None):
+        """The prepared realisations ``seeds`` (P may be per member); from the file of
+        ``--from``, its realisations ``offsets`` (default: all of them)."""
         if self.file_state is not None:
-            return self.file_state
+            if offsets is None:
+                return self.file_state
+            import jax
+
+            return jax.tree_util.tree_map(lambda x: x[np.asarray(offsets)], self.file_state)
         return prepared_batch(model, params, seeds, self.args)
 
 

@@ -8,9 +8,8 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import (DEFAULT_STRESSES, Notes, check_params, progress_bar, sweep_point, sweep_values,
-                   units_record)
-from .samples import Samples
+from .cli import DEFAULT_STRESSES, Notes, check_params, progress_bar, sweep_values, units_record
+from .samples import Samples, groups_of, network_digests
 
 
 def creep_command(args) -> int:
@@ -24,7 +23,7 @@ def weibull_command(args) -> int:
 def _constant_stress(args, fit: bool) -> int:
     from .. import plotting
     from ..analysis import weibull
-    from .creep import Creep, run_creep
+    from .creep import Creep, creep_sweep
 
     model, params = model_and_params(args, loading="stress")
     Ps = sweep_values(args.P, [params.P])
@@ -34,6 +33,8 @@ def _constant_stress(args, fit: bool) -> int:
     label = units.labels(args.units)
     samples = Samples(args, model, Ps)
     check_params(params, P=Ps, stress=model_sigmas)
+    if args.batch_size < 1:
+        raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
     if any(s <= 0 for s in sigmas):
         raise ValueError(f"--stress values must be > 0, got {sigmas}")
     config = Creep(horizon=args.horizon, check_every=args.check_every)
@@ -41,23 +42,29 @@ def _constant_stress(args, fit: bool) -> int:
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)
     print(samples.describe(model))
-    bar = progress_bar(args, len(Ps) * len(sigmas) * config.horizon, args.command)
-    per_P, seeds_of, notes = {}, {}, Notes()
+    # every (P, stress, seed) is one member; all of them go through one batch
+    points = [(P, sigma, sigma_model) for P in Ps for sigma, sigma_model in zip(sigmas,
+                                                                              model_sigmas)]
+    seeds_of = {f"{P:g}/{sigma:g}": samples.seeds(n) for n, (P, sigma, _) in enumerate(points)}
+    seeds = np.concatenate(list(seeds_of.values()))
+    point = np.repeat(np.arange(len(points)), args.seeds)
+    values = {"P": np.asarray([points[n][0] for n in point], float),
+              "stress": np.asarray([points[n][2] for n in point], float)}
+    bar = progress_bar(args, len(seeds) * config.horizon, args.command)
+    arrays = creep_sweep(model, params, values, lambda rows, p: samples.batch(
+        model, p, seeds[rows], rows % args.seeds), network_digests, config,
+        batch_size=args.batch_size, out=folder, progress=bar)
+    per_P, notes = {}, Notes()
     for k, P in enumerate(Ps):
         broke, times = [], []
-        for i, (sigma, sigma_model) in enumerate(zip(sigmas, model_sigmas)):
-            seeds = samples.seeds(k * len(sigmas) + i)
-            seeds_of[f"{P:g}/{sigma:g}"] = seeds
-            p = params.replace(P=P, stress=sigma_model)
-
-            def hold(state, p=p):
-                return run_creep(model, state, p, config, progress=bar)
-
-            arrays = sweep_point(folder, f"P{P:g}_sigma{sigma:g}", samples, model, p, seeds,
-                                 hold, bar, config.horizon)
-            notes.add(f"P = {P:g}, sigma = {sigma:g}", arrays, seeds)
-            broke.append(arrays["broken"])
-            times.append(units.time_from_model(arrays["fracture_time"], args.units, params))
+        for i, sigma in enumerate(sigmas):
+            rows = np.flatnonzero(point == k * len(sigmas) + i)
+            notes.add(f"P = {P:g}, sigma = {sigma:g}",
+                      {"prepared_as": groups_of(arrays["digest"][rows])},
+                      seeds_of[f"{P:g}/{sigma:g}"])
+            broke.append(arrays["broken"][rows])
+            times.append(units.time_from_model(arrays["fracture_time"][rows], args.units,
+                                               params))
         broke, times = np.asarray(broke), np.asarray(times)
         entry = {"sigma": sigmas, "n": args.seeds, "n_broken": broke.sum(axis=1),
                  "p_break": broke.mean(axis=1), "fracture_time": times}

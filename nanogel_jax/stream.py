@@ -1,0 +1,204 @@
+r"""Many realisations through one batch of fixed shape: a finished member's row takes the
+next waiting member.
+
+The realisations of a sweep (every P, stress and seed of a constant-stress design) are
+*members*, each with its own seed and its own values of the swept
+:class:`~nanogel_jax.params.Params` fields. :func:`stream` runs them through a batch of
+``batch_size`` rows, in chunks of ``chunk_steps``:
+
+1. waiting members are prepared ``batch_size`` at a time (``prepare_rows``: one
+   compiled preparation for every block, the last one padded);
+2. the batch runs one chunk (:func:`~nanogel_jax.simulate.run`; ``stop`` freezes a
+   member once its stop observable holds);
+3. at the chunk's end every member that has stopped or has run ``n_steps`` steps is
+   finished and its row takes the next waiting member; once none waits, the row holds
+   a frozen copy of a finished member.
+
+Every chunk has the batch's shape, so a sweep compiles one loading program whatever
+its points, seeds and stresses, and a finished member stops costing work as soon as a
+waiting one takes its row (a batch per point instead would run its fractured members
+frozen to the end of the horizon). A member's numbers do not depend on its batchmates
+or on the chunk at which it entered the batch: its draws are keyed by its own step
+counter and its candidate refresh follows its own motion
+(``candidates.refresh_if_moved``), so they are bit-identical to a run of the member
+alone or of its point as one batch.
+
+Finished members are written as they finish (``out``: one part per chunk end,
+``stream-NNNNN``), so an interrupted sweep resumes with the members it had not
+finished; those in flight start again from their preparation, with the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import io, simulate
+from .model import Model
+from .params import Params
+
+PART_PREFIX = "stream-"
+
+
+@dataclasses.dataclass(frozen=True)
+class Finished:
+    """What :func:`stream` returns for every member, in member order."""
+
+    stopped: np.ndarray  # (N,) bool: the stop observable held within n_steps
+    stop_step: np.ndarray  # (N,) int: the step at which it first held (-1: never)
+    digest: np.ndarray  # (N,) the prepared network's digest (scenes.samples.network_digests)
+
+
+def chunk_length(n_steps: int, record_every: int, most_records: int) -> int:
+    """The longest chunk of at most ``most_records`` records that divides ``n_steps``,
+    so that a member entering the batch at a chunk's start finishes at one's end."""
+    k = max(d for d in range(1, most_records + 1) if n_steps % (d * record_every) == 0)
+    return k * record_every
+
+
+def _rows(tree, rows):
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], tree)
+
+
+def _set_rows(tree, rows, values):
+    def put(x, v):
+        x = np.array(x)
+        x[rows] = v
+        return x
+    return jax.tree_util.tree_map(put, tree, values)
+
+
+def _read_parts(folder: Path | None, n: int):
+    """Members finished by an earlier, interrupted run of this sweep (``--resume``)."""
+    done = {"stopped": np.zeros(n, bool), "stop_step": np.full(n, -1, np.int64),
+            "digest": np.zeros(n, object)}
+    finished = np.zeros(n, bool)
+    if folder is None:
+        return done, finished, 0
+    names = sorted(p.stem for p in (folder / io.PARTS).glob(f"{PART_PREFIX}*.npz"))
+    for name in names:
+        part = io.load_part(folder, name)
+        m = part["member"]
+        for k in done:
+            done[k][m] = part[k]
+        finished[m] = True
+    return done, finished, len(names)
+
+
+def stream(
+    model: Model,
+    params: Params,
+    values: dict[str, np.ndarray],
+    prepare_rows: Callable[[np.ndarray, Params], Any],
+    digest: Callable[[Any], np.ndarray],
+    *,
+    n_steps: int,
+    chunk_steps: int,
+    record_every: int,
+    batch_size: int,
+    stop: str | None,
+    out: str | Path | None = None,
+    progress=False,
+) -> Finished:
+    """Run every member through one batch (see the module docstring).
+
+    Args:
+        model: the loading model.
+        params: scalar parameters; each field of ``values`` is replaced per member.
+        values: swept field -> per-member values ``(N,)`` (N members).
+        prepare_rows: ``prepare_rows(members, params) -> prepared batch`` of the
+            members ``members`` (indices, ``batch_size`` of them) with ``params``
+            holding their values.
+        digest: ``digest(prepared batch) -> (batch_size,)`` keys of the prepared
+            networks (members with equal keys started identical).
+        n_steps: loading steps of each member (a multiple of ``chunk_steps``).
+        chunk_steps: steps per compiled call, a multiple of ``record_every``.
+        record_every: steps between stop checks.
+        batch_size: rows of the batch (clamped to the number of members).
+        stop: boolean observable that finishes a member (``None``: each runs
+            ``n_steps``).
+        out: run folder to write finished members to, and to resume from.
+        progress: a tqdm instance counting member-steps, or False.
+    """
+    n = len(next(iter(values.values())))
+    if n_steps % chunk_steps or chunk_steps % record_every:
+        raise ValueError(f"n_steps ({n_steps}) must be a multiple of chunk_steps "
+                         f"({chunk_steps}), and that of record_every ({record_every})")
+    B = max(1, min(int(batch_size), n))
+    done, finished, n_parts = _read_parts(None if out is None else Path(out), n)
+    if progress:
+        progress.update(int(finished.sum()) * n_steps)
+    waiting = list(np.flatnonzero(~finished))
+    dtype = jnp.result_type(float)
+
+    def member_params(members):
+        return params.replace(**{k: jnp.asarray(v[members], dtype) for k, v in values.items()})
+
+    pool: list[tuple[int, Any]] = []  # prepared members not yet in the batch
+
+    def next_prepared():
+        if not pool:
+            block = np.asarray(waiting[:B] + [waiting[-1]] * (B - len(waiting[:B])))
+            prepared = prepare_rows(block, member_params(block))
+            keys = digest(prepared)
+            host = jax.tree_util.tree_map(np.asarray, prepared)
+            take = min(B, len(waiting))
+            pool.extend((int(block[r]), _rows(host, r), keys[r]) for r in range(take))
+            del waiting[:take]
+        return pool.pop(0)
+
+    if not waiting:
+        return Finished(**done)
+    first = [next_prepared() for _ in range(min(B, len(waiting) + len(pool)))]
+    rows_member = np.asarray([m for m, _, _ in first] + [-1] * (B - len(first)))
+    for m, _, key in first:
+        done["digest"][m] = key
+    state = jax.tree_util.tree_map(lambda *r: np.stack(r), *(
+        [row for _, row, _ in first] + [first[0][1]] * (B - len(first))))
+    state = state.replace(stopped=np.where(rows_member >= 0, state.stopped, True))
+    ran = np.zeros(B, np.int64)
+    while np.any(rows_member >= 0):
+        live = rows_member >= 0
+        p = member_params(np.where(live, rows_member, rows_member[live][0]))
+        state, _ = simulate.run(model, state, p, chunk_steps, record_every=record_every,
+                                stop=stop)
+        ran += chunk_steps
+        host = jax.tree_util.tree_map(np.asarray, state)
+        over = live & (host.stopped | (ran >= n_steps))
+        if not np.any(over):
+            if progress:
+                progress.update(int(live.sum()) * chunk_steps)
+            continue
+        members = rows_member[over]
+        done["stopped"][members] = host.stopped[over]
+        done["stop_step"][members] = host.stop_step[over]
+        if out is not None:
+            io.save_part(out, f"{PART_PREFIX}{n_parts:05d}", {
+                "member": members, "stopped": host.stopped[over],
+                "stop_step": host.stop_step[over],
+                "digest": np.asarray([done["digest"][m] for m in members])})
+            n_parts += 1
+        if progress:
+            progress.update(int(live.sum()) * chunk_steps
+                            + int(np.sum(n_steps - ran[over])))
+        rows_member = np.where(over, -1, rows_member)
+        for r in np.flatnonzero(over):
+            if not (waiting or pool):
+                host = host.replace(stopped=_set_rows(host.stopped, r, True))
+                continue
+            m, row, key = next_prepared()
+            caps = simulate._capacities(host)
+            row = simulate.fit_capacities(model, row, caps)
+            if simulate._capacities(row) != caps:  # the newcomer's table grew further
+                host = jax.tree_util.tree_map(np.asarray, simulate.fit_capacities(
+                    model, host, simulate._capacities(row)))
+            host = _set_rows(host, r, jax.tree_util.tree_map(np.asarray, row))
+            rows_member[r], ran[r] = m, 0
+            done["digest"][m] = key
+        state = host
+    return Finished(**done)

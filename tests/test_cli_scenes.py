@@ -61,11 +61,13 @@ def test_resume_after_a_kill_gives_identical_numbers(tmp_path, monkeypatch):
         calls.append(a)
         return real(*a, **k)
 
+    # through a batch of 2 rows: the first two realisations are written before the
+    # next two run (the numbers do not depend on the batch size)
     monkeypatch.setattr(io, "save_part", dies_after_first)
-    assert main([*WEIBULL, "--out", str(cut)]) == 130
+    assert main([*WEIBULL, "--batch-size", "2", "--out", str(cut)]) == 130
     assert len(list((cut / io.PARTS).iterdir())) == 1 and not (cut / io.RESULT).exists()
     monkeypatch.setattr(io, "save_part", real)
-    assert main([*WEIBULL, "--out", str(cut), "--resume"]) == 0
+    assert main([*WEIBULL, "--batch-size", "2", "--out", str(cut), "--resume"]) == 0
     assert _numbers(cut) == _numbers(whole)
     assert (cut / "weibull.png").exists()
 

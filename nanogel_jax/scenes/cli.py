@@ -3,8 +3,8 @@
 in ``stretch_cli.py``, ``stress_cli.py`` (creep, weibull) and ``rate_cli.py``.
 
 Each writes a run folder (``--out``, default ``runs/<command>``): ``run.json`` (the
-command and its options), ``parts/*.npz`` (every finished batch of realisations, written
-as it completes, so ``--resume`` loses nothing), ``result.json`` (parameters, versions,
+command and its options), ``parts/*.npz`` (finished realisations, written as they finish,
+so ``--resume`` loses at most the ones in flight), ``result.json`` (parameters, versions,
 seeds, the numbers), ``result.npz`` (the arrays) and PNG plots. All options are checked
 before anything is compiled or written.
 
@@ -32,8 +32,9 @@ DEFAULT_SPEED = 1e-3
 # probe of the 8x10 sample (P = 0.8, horizon 1e4 steps) broke none of 2 at 0.07 kappa and
 # both at 0.10 kappa (docs/scenes.md).
 DEFAULT_STRESSES = (0.30, 0.36, 0.42, 0.48, 0.54, 0.60, 0.66, 0.72, 0.78, 0.84)
-# Realisations of `nanogel creep` / `weibull` run together: on a 2-core CPU a batch of 32
-# 12x15 samples gives about twice the per-sample throughput of one (docs/performance.md).
+# Realisations run together by `nanogel stretch`, `creep` and `weibull`: on a 2-core CPU
+# a batch of 32 12x15 samples gives about twice the per-sample throughput of one
+# (docs/performance.md).
 DEFAULT_BATCH = 32
 # Speeds of `nanogel rate-sweep`: the publication's range, 1e-4 .. 1e-2 d/tau_bond.
 DEFAULT_RATES = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
@@ -194,6 +195,9 @@ def register(sub) -> None:
     _stretch_options(p)
     p.add_argument("--paired", action="store_true",
                    help="the same seeds for every P (paired comparison over realisations)")
+    p.add_argument("--batch-size", type=int, default=DEFAULT_BATCH,
+                   help="most realisations pulled together: the P values go into one batch "
+                   "while their seeds fit (the numbers do not depend on it)")
     g = p.add_argument_group("trajectory and movie of the first realisation of every P "
                              "(before the pull and at every chunk end)")
     g.add_argument("--trajectory", action="store_true",

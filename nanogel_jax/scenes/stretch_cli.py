@@ -13,7 +13,9 @@ from .samples import Samples
 
 
 def stretch_command(args) -> int:
-    from .. import plotting, trajectory
+    import jax.numpy as jnp
+
+    from .. import plotting
     from ..model import member
     from .stretch import pull_warnings, run_stretch, summarise, summary_in_units
 
@@ -21,6 +23,8 @@ def stretch_command(args) -> int:
     Ps = sweep_values(args.P, [params.P])
     samples = Samples(args, model, Ps)
     check_params(params, P=Ps)
+    if args.batch_size < 1:
+        raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
     if not params.speed > 0:
         raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
     if args.trajectory:
@@ -32,35 +36,42 @@ def stretch_command(args) -> int:
     folder = io.open_run_folder(args.out or "runs/stretch", "stretch", vars_for_manifest(args),
                                 resume=args.resume, overwrite=args.overwrite)
     print(samples.describe(model))
-    total = len(Ps) * config.max_steps(model, float(params.speed), float(params.dt))
-    bar = progress_bar(args, total, "stretch")
-    summaries, seeds_of, notes = {}, {}, Notes()
-    for k, P in enumerate(Ps):
-        # --paired: every P prepares the same realisations (same bonds and notch; the
-        # stable/labile draw is shared too), so P values compare pair by pair.
-        seeds = samples.seeds(0 if args.paired else k)
-        seeds_of[P] = seeds
-        p = params.replace(P=P)
+    steps = config.max_steps(model, float(params.speed), float(params.dt))
+    # every P in one batch (member k * seeds + i: seed i of P number k), up to
+    # --batch-size realisations; --paired: every P prepares the same realisations (same
+    # bonds and notch; the stable/labile draw is shared too), so P compare pair by pair
+    per_batch = max(1, args.batch_size // args.seeds)
+    groups = [Ps[g:g + per_batch] for g in range(0, len(Ps), per_batch)]
+    bar = progress_bar(args, len(groups) * steps, "stretch")
+    seeds_of = {P: samples.seeds(0 if args.paired else k) for k, P in enumerate(Ps)}
+    summaries, notes = {}, Notes()
+    for group in groups:
+        seeds = [s for P in group for s in seeds_of[P]]
+        first = [k * args.seeds for k in range(len(group))]  # member 0 of every P
+        p = params.replace(P=jnp.asarray(np.repeat(group, args.seeds), jnp.result_type(float)))
 
-        def pull(state, p=p, seeds=seeds, P=P):
-            before = member(state, 0)
-            _, rec, snaps = run_stretch(model, state, p, config, progress=bar)
-            _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png",
-                               seeds[0])
-            frames, info = _frames(rec, snaps, before, seeds[0])
-            if args.trajectory:
-                trajectory.write(folder / f"trajectory_P{P:g}.{args.trajectory_format}",
-                                 frames, info)
-            if args.movie:
-                plotting.movie(model, frames, [f"P = {P:g}, seed {seeds[0]}: strain "
-                                               f"{i['strain']:.3f}" for i in info],
-                               folder / f"movie_P{P:g}.gif")
+        def pull(state, group=group, first=first):
+            snaps = {P: [] for P in group}
+
+            def snapshot(state, parts, done):
+                for P, m in zip(group, first):
+                    snaps[P].append((done // config.record_every(
+                        model, float(params.speed), float(params.dt)), member(state, m)))
+
+            before = {P: member(state, m) for P, m in zip(group, first)}
+            _, rec, _ = run_stretch(model, state, p, config, progress=bar,
+                                    snapshot_member=None, on_chunk=snapshot)
+            for k, P in enumerate(group):
+                one = {name: r[first[k]:first[k] + args.seeds] for name, r in rec.items()}
+                _pictures(args, model, folder, P, seeds_of[P][0], one, snaps[P], before[P])
             return rec
 
-        arrays = sweep_point(folder, f"P{P:g}", samples, model, p, seeds, pull, bar,
-                             config.max_steps(model, float(params.speed), float(params.dt)))
-        summaries[P] = summary_in_units(summarise(arrays), args.units, params)
-        notes.add(f"P = {P:g}", arrays, seeds)
+        arrays = sweep_point(folder, "P" + "_".join(f"{P:g}" for P in group), samples,
+                             model, p, seeds, pull, bar, steps)
+        for k, P in enumerate(group):
+            one = {name: v[first[k]:first[k] + args.seeds] for name, v in arrays.items()}
+            summaries[P] = summary_in_units(summarise(one), args.units, params)
+            notes.add(f"P = {P:g}", one, seeds_of[P])
     if bar:
         bar.close()
     warned = {P: pull_warnings(s) for P, s in summaries.items()}
@@ -102,6 +113,19 @@ def stretch_command(args) -> int:
     notes.show()
     print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
     return 0
+
+
+def _pictures(args, model, folder, P, seed, rec, snaps, before):
+    """Snapshots, trajectory and movie of the first realisation of ``P``."""
+    from .. import plotting, trajectory
+
+    _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png", seed)
+    frames, info = _frames(rec, snaps, before, seed)
+    if args.trajectory:
+        trajectory.write(folder / f"trajectory_P{P:g}.{args.trajectory_format}", frames, info)
+    if args.movie:
+        plotting.movie(model, frames, [f"P = {P:g}, seed {seed}: strain {i['strain']:.3f}"
+                                       for i in info], folder / f"movie_P{P:g}.gif")
 
 
 def _stretch_snapshots(model, rec, snaps, before, path, seed):

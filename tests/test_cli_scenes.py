@@ -139,6 +139,22 @@ def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, 
     one_error_line(capsys, "different options (chemistry, units)")
 
 
+def test_stretch_of_two_P_in_one_batch_gives_the_numbers_of_a_batch_per_P(tmp_path):
+    """The P values of a stretch share one batch; pulled one P per batch
+    (--batch-size = --seeds) every realisation's numbers are the same, bit for bit."""
+    argv = [*STRETCH[:8], "--P", "0.8", "--P", "1.0", "--seeds", "2", "--record-strain", "0.01",
+            "--max-strain", "0.3", "--speed", "0.2"]
+    one, per_P = tmp_path / "one", tmp_path / "per_P"
+    assert main([*argv, "--out", str(one)]) == 0
+    assert main([*argv, "--batch-size", "2", "--out", str(per_P)]) == 0
+    assert sorted(p.name for p in (one / io.PARTS).iterdir()) == ["P0.8_1.npz"]
+    assert len(list((per_P / io.PARTS).iterdir())) == 2
+    a, b = (json.loads((x / io.RESULT).read_text())["per_P"] for x in (one, per_P))
+    for P in ("0.8", "1"):
+        for key in ("fracture_strain", "peak_stress", "drag_at_peak", "n_fractured"):
+            assert a[P][key] == b[P][key], (P, key)
+
+
 @pytest.mark.slow  # 25-50 s on 2 cores
 def test_fast_preset_pulls_with_euler_from_the_default_preparation(tmp_path):
     """--preset fast: the pull runs explicit Euler at dt = 0.04, the preparation RK4 at

@@ -212,6 +212,15 @@ def materialise(flags):
     return jnp.sqrt(flags.astype(jnp.float32)) > 0.5
 
 
+def materialise_pair(a, b):
+    """``(a, b)`` (bool), computed in one kernel however many kernels read them: as
+    :func:`materialise`, the square root of :math:`a + 2b` (0, 1, 1.41 or 1.73, decoded
+    exactly). The event flags and the non-finite flags of the probabilities come from
+    one kernel, so the probabilities are not recomputed for the finiteness check."""
+    y = jnp.sqrt(a.astype(jnp.float32) + 2.0 * b.astype(jnp.float32))
+    return (y > 0.5) & ((y < 1.2) | (y > 1.6)), y > 1.2
+
+
 def kinetics_step(
     bonds: BondTable,
     r,
@@ -237,8 +246,8 @@ def kinetics_step(
     """
     connected = bonds.connected()
     p = event_probability(r, connected, bonds, params, scheme, reform_law, reform)
-    finite = jnp.all(jnp.isfinite(p))
-    event = materialise(u < p)
+    event, nonfinite = materialise_pair(u < p, ~jnp.isfinite(p))
+    finite = ~jnp.any(nonfinite)
     breaks = connected & (event | (r >= params.r_cut))
     proposed = bonds.occupied & ~connected & (r < params.r_cut) & event if reform else None
 

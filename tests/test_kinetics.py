@@ -183,3 +183,26 @@ def test_valence_cap_limits_formation(x64):
             new, _ = kinetics.kinetics_step(b, r, u, p, inter_valence=cap)
             assert int(np.sum(np.asarray(new.connected()))) <= cap
         assert int(np.sum(np.asarray(new.connected()))) == cap  # rates are huge: it fills
+
+
+def test_a_non_finite_rate_sets_its_error_bit_and_events_stay_exact():
+    """A slot whose distance is not finite gives the NONFINITE_RATES bit; the event flags
+    and the finiteness flags, decoded from one materialised kernel, are the plain
+    comparisons u < p and ~isfinite(p) of every slot."""
+    from nanogel_jax.state import NONFINITE_RATES
+
+    a = jnp.array([False, True, False, True])
+    b = jnp.array([False, False, True, True])
+    ea, eb = jax.jit(kinetics.materialise_pair)(a, b)
+    np.testing.assert_array_equal(ea, a)
+    np.testing.assert_array_equal(eb, b)
+    bonds = _independent_table(4, jnp.float32)
+    params = ng.Params(kappa_inter=1e3)  # stiff: a strongly stretched bond breaks at once
+    u = jnp.array([0.3, 0.6, 0.9, 0.5], jnp.float32)
+    r = jnp.array([1.0, 1.2, 1.0, 1.0], jnp.float32)
+    new, err = kinetics.kinetics_step(bonds, r, u, params, inter_valence=2)
+    p = kinetics.event_probability(r, bonds.connected(), bonds, params, "exact", "published")
+    np.testing.assert_array_equal(new.connected(), ~np.asarray(u < p))
+    assert int(err) == 0 and bool(np.any(np.asarray(u < p)))
+    _, err = kinetics.kinetics_step(bonds, r.at[2].set(jnp.nan), u, params, inter_valence=2)
+    assert int(err) == NONFINITE_RATES

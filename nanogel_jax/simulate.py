@@ -179,28 +179,32 @@ def _pack(out):
     return st, (recs, ev)
 
 
+def _resized(bonds, slots: int, incident: int, batch: tuple) -> Any:
+    """``bonds`` padded with empty slots to ``slots``, its incident lists rebuilt with
+    ``incident`` entries per node."""
+    pad = [(0, 0)] * len(batch) + [(0, slots - bonds.capacity)]
+    bonds = bonds.replace(**{f: jnp.pad(getattr(bonds, f), pad) for f in (
+        "i", "j", "occupied", "weight", "labile", "bonded", "rank_i", "rank_j")})
+
+    def lists(b):
+        return candidates.incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1], incident)
+
+    for _ in batch:
+        lists = jax.vmap(lists)
+    inc, sign, ri, rj, _ = lists(bonds)
+    return bonds.replace(incident=inc, incident_sign=sign.astype(bonds.weight.dtype),
+                         rank_i=ri, rank_j=rj)
+
+
 def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
     """Enlarge whichever capacity ``error`` says overflowed (host side, outside ``jit``)."""
     bonds = state.bonds
     batch = state.step.shape  # () or (B,)
-    if error & SLOT_OVERFLOW:
-        C = bonds.capacity
-        extra = max(64, 64 * math.ceil(0.5 * C / 64))
-        pad = [(0, 0)] * len(batch) + [(0, extra)]
-        bonds = bonds.replace(
-            i=jnp.pad(bonds.i, pad), j=jnp.pad(bonds.j, pad),
-            occupied=jnp.pad(bonds.occupied, pad), weight=jnp.pad(bonds.weight, pad),
-            labile=jnp.pad(bonds.labile, pad), bonded=jnp.pad(bonds.bonded, pad),
-            rank_i=jnp.pad(bonds.rank_i, pad), rank_j=jnp.pad(bonds.rank_j, pad),
-        )
+    C = bonds.capacity
+    C += max(64, 64 * math.ceil(0.5 * C / 64)) if error & SLOT_OVERFLOW else 0
     M = bonds.incident_capacity + (4 if error & INCIDENT_OVERFLOW else 0)
     if error & (SLOT_OVERFLOW | INCIDENT_OVERFLOW):
-        fn = lambda b: candidates.incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1], M)
-        for _ in batch:
-            fn = jax.vmap(fn)
-        inc, sign, ri, rj, _ = fn(bonds)
-        bonds = bonds.replace(incident=inc, incident_sign=sign.astype(bonds.weight.dtype),
-                              rank_i=ri, rank_j=rj)
+        bonds = _resized(bonds, C, M, batch)
     neighbours = state.neighbours
     if error & NEIGHBOUR_OVERFLOW:
         centres = state.positions.reshape((-1,) + state.positions.shape[-3:])[0, :, 0, :]
@@ -217,18 +221,8 @@ def fit_capacities(model: Model, state: NetworkState, capacities: tuple[int, int
     numbers of a run do not change (realisations of one batch need one shape)."""
     C, M, K = (max(a, b) for a, b in zip(capacities, _capacities(state)))
     bonds, neighbours = state.bonds, state.neighbours
-    batch = state.step.shape
-    if C > bonds.capacity:
-        pad = [(0, 0)] * len(batch) + [(0, C - bonds.capacity)]
-        bonds = bonds.replace(**{f: jnp.pad(getattr(bonds, f), pad) for f in (
-            "i", "j", "occupied", "weight", "labile", "bonded", "rank_i", "rank_j")})
-    if (C, M) != (state.bonds.capacity, state.bonds.incident_capacity):
-        fn = lambda b: candidates.incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1], M)
-        for _ in batch:
-            fn = jax.vmap(fn)
-        inc, sign, ri, rj, _ = fn(bonds)
-        bonds = bonds.replace(incident=inc, incident_sign=sign.astype(bonds.weight.dtype),
-                              rank_i=ri, rank_j=rj)
+    if (C, M) != (bonds.capacity, bonds.incident_capacity):
+        bonds = _resized(bonds, C, M, state.step.shape)
     if K > neighbours.idx.shape[-1]:
         pad = [(0, 0)] * (neighbours.idx.ndim - 1) + [(0, K - neighbours.idx.shape[-1])]
         neighbours = dataclasses.replace(

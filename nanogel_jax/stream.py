@@ -32,8 +32,9 @@ finished; those in flight start again from their preparation, with the same numb
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp

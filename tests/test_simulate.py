@@ -313,3 +313,18 @@ def test_a_traced_cut_off_beyond_the_listed_pairs_warns():
         warnings.simplefilter("error", CutOffWarning)
         ng.run(model, state, ng.Params(r_cut=1.5), 5)
         ng.run(model.replace(reform=False), state, ng.Params(r_cut=2.0), 5)
+
+
+def test_a_state_fitted_to_larger_capacities_runs_the_same_numbers(small):
+    """Padding a state to the capacities of a grown one (more slots, incident entries
+    and unit neighbours; how a refilled batch takes a newcomer) changes no number."""
+    model, params, state = small
+    grown = simulate.grow(model, state, SLOT_OVERFLOW | NEIGHBOUR_OVERFLOW)
+    fitted = simulate.fit_capacities(model, state, simulate._capacities(grown))
+    assert simulate._capacities(fitted) == simulate._capacities(grown)
+    assert simulate._capacities(fitted) != simulate._capacities(state)
+    a, ta = ng.run(model, state, params, 300, record_every=100, observables=OBS)
+    b, tb = ng.run(model, fitted, params, 300, record_every=100, observables=OBS)
+    np.testing.assert_array_equal(np.asarray(a.positions), np.asarray(b.positions))
+    for k in OBS:
+        np.testing.assert_array_equal(ta.records[k], tb.records[k])

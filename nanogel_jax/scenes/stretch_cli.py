@@ -7,8 +7,15 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import (Notes, check_params, progress_bar, stretch_config, sweep_point, sweep_values,
-                   units_record)
+from .cli import (
+    Notes,
+    check_params,
+    progress_bar,
+    stretch_config,
+    sweep_point,
+    sweep_values,
+    units_record,
+)
 from .samples import Samples
 
 
@@ -50,7 +57,7 @@ def stretch_command(args) -> int:
         first = [k * args.seeds for k in range(len(group))]  # member 0 of every P
         p = params.replace(P=jnp.asarray(np.repeat(group, args.seeds), jnp.result_type(float)))
 
-        def pull(state, group=group, first=first):
+        def pull(state, group=group, first=first, p=p):
             snaps = {P: [] for P in group}
 
             def snapshot(state, parts, done):

@@ -139,6 +139,39 @@ def test_manifest_leaves_out_implicit_options_so_older_folders_resume(tmp_path, 
     one_error_line(capsys, "different options (chemistry, units)")
 
 
+def test_a_killed_stretch_resumes_from_its_last_chunk_with_the_same_numbers(tmp_path,
+                                                                          monkeypatch):
+    """The pull is checkpointed after every chunk: killed after its second chunk and
+    resumed, its numbers and its trajectory are those of the uninterrupted pull."""
+    import ase.io
+
+    from nanogel_jax.scenes import stretch
+
+    argv = [*STRETCH, "--speed", "0.2", "--frame-every", "3", "--trajectory"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main([*argv, "--out", str(whole)]) == 0
+    real, calls = stretch.save_checkpoint, []
+
+    def dies_after_second(*a, **k):
+        real(*a, **k)
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(stretch, "save_checkpoint", dies_after_second)
+    assert main([*argv, "--out", str(cut)]) == 130
+    assert (cut / "checkpoint_P1.npz").exists() and not (cut / io.RESULT).exists()
+    monkeypatch.setattr(stretch, "save_checkpoint", real)
+    assert main([*argv, "--out", str(cut), "--resume"]) == 0
+    a, b = (json.loads((x / io.RESULT).read_text())["per_P"] for x in (whole, cut))
+    assert a == b
+    assert not list(cut.glob("checkpoint_*"))
+    frames = [ase.io.read(x / "trajectory_P1.extxyz", index=":") for x in (whole, cut)]
+    assert len(frames[0]) == len(frames[1]) > 3
+    for f, g in zip(*frames):
+        assert (f.positions == g.positions).all()
+
+
 def test_stretch_of_two_P_in_one_batch_gives_the_numbers_of_a_batch_per_P(tmp_path):
     """The P values of a stretch share one batch; pulled one P per batch
     (--batch-size = --seeds) every realisation's numbers are the same, bit for bit."""

@@ -25,12 +25,19 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .. import checkpoint, io, units
+from .. import io, units
 from ..analysis import statistics
 from ..model import init_state, make_model, stack_states
 from ..params import Params, validate
 from ..scenes.prepare import prepare
-from ..scenes.stretch import RECORDED, Stretch, run_stretch, summarise, summary_in_units
+from ..scenes.stretch import (
+    Stretch,
+    load_checkpoint,
+    run_stretch,
+    save_checkpoint,
+    summarise,
+    summary_in_units,
+)
 
 CONFIG = "experiment.json"
 CHECKPOINT = "checkpoint.npz"
@@ -99,22 +106,6 @@ def _prepared(exp: PairedPull):
     return prepare(model, state, Params(P=P))
 
 
-def _save_checkpoint(folder: Path, model, state, parts: list[dict], done: int):
-    records = {f"rec_{k}": np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
-    io.write_npz(folder / CHECKPOINT, done=done, **checkpoint.state_arrays(model, state),
-                 **records)
-
-
-def _load_checkpoint(folder: Path, model):
-    with np.load(folder / CHECKPOINT) as data:
-        arrays = {k: data[k] for k in data.files}
-    if "header" not in arrays:  # a checkpoint of the first format: float32 leaves only
-        arrays["header"] = checkpoint.state_arrays(model, init_state(model, 0))["header"]
-    state = checkpoint.state_from_arrays(arrays, model, jnp.float32,
-                                         source=str(folder / CHECKPOINT))
-    return state, [{k: arrays[f"rec_{k}"] for k in RECORDED}], int(arrays["done"])
-
-
 def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dict:
     """Run (or resume, or reread when finished) ``exp`` in ``folder``; returns the result."""
     folder = Path(folder)
@@ -133,14 +124,14 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
                        integrator=exp.integrator)
     t0 = time.perf_counter()
     if (folder / CHECKPOINT).exists():
-        start = _load_checkpoint(folder, model)
+        start = load_checkpoint(folder / CHECKPOINT, model, jnp.float32)
         wall0 = float(io.read_json(folder / "wall.json")["wall_s"])
     else:
         start = None
         wall0 = 0.0
 
     def on_chunk(state, parts, done):
-        _save_checkpoint(folder, model, state, parts, done)
+        save_checkpoint(folder / CHECKPOINT, model, state, parts, done)
         io.write_json(folder / "wall.json", {"wall_s": wall0 + time.perf_counter() - t0})
 
     state = _prepared(exp) if start is None else start[0]

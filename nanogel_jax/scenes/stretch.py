@@ -192,6 +192,29 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
     return state, records, snapshots
 
 
+def save_checkpoint(path, model: Model, state, parts: list[dict], done: int) -> None:
+    """Write a pull's checkpoint: the batch state after ``done`` steps and its records
+    so far (``parts`` as :func:`run_stretch` passes them to ``on_chunk``)."""
+    from .. import checkpoint, io
+
+    records = {f"rec_{k}": np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
+    io.write_npz(path, done=done, **checkpoint.state_arrays(model, state), **records)
+
+
+def load_checkpoint(path, model: Model, dtype):
+    """``(state, records, steps done)`` of a checkpoint of :func:`save_checkpoint`; the
+    last two are :func:`run_stretch`'s ``start``."""
+    from .. import checkpoint
+    from ..model import init_state
+
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    if "header" not in arrays:  # a checkpoint of the first format: float32 leaves only
+        arrays["header"] = checkpoint.state_arrays(model, init_state(model, 0))["header"]
+    state = checkpoint.state_from_arrays(arrays, model, dtype, source=str(path))
+    return state, [{k: arrays[f"rec_{k}"] for k in RECORDED}], int(arrays["done"])
+
+
 def summarise(records) -> dict:
     """Mean and spread over realisations of one batch (arrays over the record axis)."""
     eps_b = records["fracture_strain"]

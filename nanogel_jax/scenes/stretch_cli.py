@@ -24,7 +24,14 @@ def stretch_command(args) -> int:
 
     from .. import plotting
     from ..model import member
-    from .stretch import pull_warnings, run_stretch, summarise, summary_in_units
+    from .stretch import (
+        load_checkpoint,
+        pull_warnings,
+        run_stretch,
+        save_checkpoint,
+        summarise,
+        summary_in_units,
+    )
 
     model, params = model_and_params(args, loading="velocity")
     Ps = sweep_values(args.P, [params.P])
@@ -44,6 +51,7 @@ def stretch_command(args) -> int:
                                 resume=args.resume, overwrite=args.overwrite)
     print(samples.describe(model))
     steps = config.max_steps(model, float(params.speed), float(params.dt))
+    rec_every = config.record_every(model, float(params.speed), float(params.dt))
     # every P in one batch (member k * seeds + i: seed i of P number k), up to
     # --batch-size realisations; --paired: every P prepares the same realisations (same
     # bonds and notch; the stable/labile draw is shared too), so P compare pair by pair
@@ -57,24 +65,38 @@ def stretch_command(args) -> int:
         first = [k * args.seeds for k in range(len(group))]  # member 0 of every P
         p = params.replace(P=jnp.asarray(np.repeat(group, args.seeds), jnp.result_type(float)))
 
-        def pull(state, group=group, first=first, p=p):
-            snaps = {P: [] for P in group}
+        name = "P" + "_".join(f"{P:g}" for P in group)
 
-            def snapshot(state, parts, done):
-                for P, m in zip(group, first):
-                    snaps[P].append((done // config.record_every(
-                        model, float(params.speed), float(params.dt)), member(state, m)))
-
+        def pull(state, group=group, first=first, p=p, name=name):
+            # checkpointed after every chunk (the batch, its records and the frames so
+            # far): --resume continues an interrupted pull with the same numbers
+            ckpt = folder / f"checkpoint_{name}.npz"
+            frames = folder / f"checkpoint_{name}_frames.npz"
             before = {P: member(state, m) for P, m in zip(group, first)}
+            start, snaps = None, {P: [] for P in group}
+            if ckpt.exists():
+                state, parts, done = load_checkpoint(ckpt, model, state.positions.dtype)
+                start = (parts, done)
+                snaps = _load_frames(frames, model, group, done // rec_every,
+                                     state.positions.dtype)
+
+            def on_chunk(state, parts, done):
+                for P, m in zip(group, first):
+                    snaps[P].append((done // rec_every, member(state, m)))
+                _save_frames(frames, model, snaps)
+                save_checkpoint(ckpt, model, state, parts, done)
+
             _, rec, _ = run_stretch(model, state, p, config, progress=bar,
-                                    snapshot_member=None, on_chunk=snapshot)
+                                    snapshot_member=None, start=start, on_chunk=on_chunk)
             for k, P in enumerate(group):
                 one = {name: r[first[k]:first[k] + args.seeds] for name, r in rec.items()}
                 _pictures(args, model, folder, P, seeds_of[P][0], one, snaps[P], before[P])
             return rec
 
-        arrays = sweep_point(folder, "P" + "_".join(f"{P:g}" for P in group), samples,
-                             model, p, seeds, pull, bar, steps)
+        arrays = sweep_point(folder, name, samples, model, p, seeds, pull, bar, steps)
+        for path in (folder / f"checkpoint_{name}.npz",
+                     folder / f"checkpoint_{name}_frames.npz"):
+            path.unlink(missing_ok=True)  # the part holds what they held
         for k, P in enumerate(group):
             one = {name: v[first[k]:first[k] + args.seeds] for name, v in arrays.items()}
             summaries[P] = summary_in_units(summarise(one), args.units, params)
@@ -120,6 +142,39 @@ def stretch_command(args) -> int:
     notes.show()
     print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
     return 0
+
+
+def _save_frames(path, model, snaps) -> None:
+    """The frames of a pull so far (``{P: [(records, member state)]}``), one file."""
+    from .. import checkpoint
+
+    arrays, where = {}, []
+    for P, frames in snaps.items():
+        for n, st in frames:
+            f = len(where)
+            where.append((P, n))
+            arrays.update({f"f{f}_{k}": v for k, v in checkpoint.state_arrays(model, st).items()})
+    io.write_npz(path, frame_P=np.asarray([P for P, _ in where], float),
+                 frame_records=np.asarray([n for _, n in where], int), **arrays)
+
+
+def _load_frames(path, model, group, records: int, dtype) -> dict:
+    """The frames of :func:`_save_frames` up to ``records`` (the checkpoint's)."""
+    from .. import checkpoint
+
+    snaps = {P: [] for P in group}
+    if not path.exists():
+        return snaps
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    for f, (P, n) in enumerate(zip(arrays["frame_P"], arrays["frame_records"])):
+        if n > records:
+            continue  # written after the checkpoint it belongs to
+        prefix = f"f{f}_"
+        one = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+        st = checkpoint.state_from_arrays(one, model, dtype, source=str(path))
+        snaps[min(group, key=lambda x: abs(x - P))].append((int(n), st))
+    return snaps
 
 
 def _pictures(args, model, folder, P, seed, rec, snaps, before):

@@ -7,7 +7,10 @@ stress :math:`\sigma` (``params.stress``) is the edge force per undeformed heigh
 whether a bonded path still joins the left edge to the right edge
 (:func:`nanogel_jax.analysis.fracture.fractured`); a realisation that has fractured
 freezes (it costs no further work once all have) and its fracture time is the step of
-that check. Bell rates never vanish, so the break probability
+that check. :func:`run_creep` holds one prepared batch; :func:`creep_sweep` holds every
+realisation of a sweep (its own P and stress each) through one batch whose fractured
+rows take waiting realisations (:mod:`nanogel_jax.stream`), with the same numbers.
+Bell rates never vanish, so the break probability
 
 .. math:: p_b(\sigma) = n_{broken} / n_{total}
 

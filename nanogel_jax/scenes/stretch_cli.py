@@ -89,7 +89,7 @@ def stretch_command(args) -> int:
             _, rec, _ = run_stretch(model, state, p, config, progress=bar,
                                     snapshot_member=None, start=start, on_chunk=on_chunk)
             for k, P in enumerate(group):
-                one = {name: r[first[k]:first[k] + args.seeds] for name, r in rec.items()}
+                one = {key: r[first[k]:first[k] + args.seeds] for key, r in rec.items()}
                 _pictures(args, model, folder, P, seeds_of[P][0], one, snaps[P], before[P])
             return rec
 
@@ -98,7 +98,7 @@ def stretch_command(args) -> int:
                      folder / f"checkpoint_{name}_frames.npz"):
             path.unlink(missing_ok=True)  # the part holds what they held
         for k, P in enumerate(group):
-            one = {name: v[first[k]:first[k] + args.seeds] for name, v in arrays.items()}
+            one = {key: v[first[k]:first[k] + args.seeds] for key, v in arrays.items()}
             summaries[P] = summary_in_units(summarise(one), args.units, params)
             notes.add(f"P = {P:g}", one, seeds_of[P])
     if bar:

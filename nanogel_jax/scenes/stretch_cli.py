@@ -63,7 +63,8 @@ def stretch_command(args) -> int:
     for group in groups:
         seeds = [s for P in group for s in seeds_of[P]]
         first = [k * args.seeds for k in range(len(group))]  # member 0 of every P
-        p = params.replace(P=jnp.asarray(np.repeat(group, args.seeds), jnp.result_type(float)))
+        # a host array: nothing is compiled before a damaged part is found
+        p = params.replace(P=np.repeat(group, args.seeds).astype(jnp.result_type(float)))
 
         name = "P" + "_".join(f"{P:g}" for P in group)
 

@@ -30,15 +30,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import cache, candidates, memory, stability
+from . import cache, memory, stability
 from . import observables as observables_lib
+from .capacity import capacities, grow
 from .distributed import BATCH_MESH_AXIS
 from .errors import CapacityError, CapacityWarning, CutOffWarning, NonFiniteError
 from .model import Model, make_step
 from .params import Params, validate
 from .state import (
-    INCIDENT_OVERFLOW,
-    NEIGHBOUR_OVERFLOW,
     OVERFLOW_BITS,
     SLOT_OVERFLOW,
     NetworkState,
@@ -179,59 +178,6 @@ def _pack(out):
     return st, (recs, ev)
 
 
-def _resized(bonds, slots: int, incident: int, batch: tuple) -> Any:
-    """``bonds`` padded with empty slots to ``slots``, its incident lists rebuilt with
-    ``incident`` entries per node."""
-    pad = [(0, 0)] * len(batch) + [(0, slots - bonds.capacity)]
-    bonds = bonds.replace(**{f: jnp.pad(getattr(bonds, f), pad) for f in (
-        "i", "j", "occupied", "weight", "labile", "bonded", "rank_i", "rank_j")})
-
-    def lists(b):
-        return candidates.incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1], incident)
-
-    for _ in batch:
-        lists = jax.vmap(lists)
-    inc, sign, ri, rj, _ = lists(bonds)
-    return bonds.replace(incident=inc, incident_sign=sign.astype(bonds.weight.dtype),
-                         rank_i=ri, rank_j=rj)
-
-
-def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
-    """Enlarge whichever capacity ``error`` says overflowed (host side, outside ``jit``)."""
-    bonds = state.bonds
-    batch = state.step.shape  # () or (B,)
-    C = bonds.capacity
-    C += max(64, 64 * math.ceil(0.5 * C / 64)) if error & SLOT_OVERFLOW else 0
-    M = bonds.incident_capacity + (4 if error & INCIDENT_OVERFLOW else 0)
-    if error & (SLOT_OVERFLOW | INCIDENT_OVERFLOW):
-        bonds = _resized(bonds, C, M, batch)
-    neighbours = state.neighbours
-    if error & NEIGHBOUR_OVERFLOW:
-        centres = state.positions.reshape((-1,) + state.positions.shape[-3:])[0, :, 0, :]
-        extra = max(4, neighbours.idx.shape[-1] // 2)
-        fresh = candidates.allocate_unit_neighbours(model.neighbor_fn, centres, extra)
-        neighbours = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, batch + x.shape), fresh)
-    return state.replace(bonds=bonds, neighbours=neighbours)
-
-
-def fit_capacities(model: Model, state: NetworkState, capacities: tuple[int, int, int]):
-    """``state`` (one realisation or a batch) padded to ``capacities`` (slots, incident
-    entries per node, unit neighbours), each at least its own: empty slots, zero-signed
-    incident entries and the list's fill index add nothing to any force or draw, so the
-    numbers of a run do not change (realisations of one batch need one shape)."""
-    C, M, K = (max(a, b) for a, b in zip(capacities, _capacities(state)))
-    bonds, neighbours = state.bonds, state.neighbours
-    if (C, M) != (bonds.capacity, bonds.incident_capacity):
-        bonds = _resized(bonds, C, M, state.step.shape)
-    if K > neighbours.idx.shape[-1]:
-        pad = [(0, 0)] * (neighbours.idx.ndim - 1) + [(0, K - neighbours.idx.shape[-1])]
-        neighbours = dataclasses.replace(
-            neighbours, idx=jnp.pad(neighbours.idx, pad,
-                                    constant_values=model.topology.n_units),
-            max_occupancy=K)
-    return state.replace(bonds=bonds, neighbours=neighbours)
-
-
 def _diverging_dt(model: Model, params: Params) -> str | None:
     """Why a run whose capacity overflowed diverges, if its ``dt`` is at or beyond the
     integrator's stability limit (``stability``); ``None`` otherwise or when traced."""
@@ -244,11 +190,6 @@ def _diverging_dt(model: Model, params: Params) -> str | None:
         return (f"{exc}, and more capacity cannot help a diverging run (the nodes fly "
                 "apart and meet ever more candidates): reduce dt")
     return None
-
-
-def _capacities(state: NetworkState) -> tuple[int, int, int]:
-    return (state.bonds.capacity, state.bonds.incident_capacity,
-            state.neighbours.idx.shape[-1])
 
 
 def _check_int(name: str, value: Any, minimum: int) -> int:
@@ -388,14 +329,14 @@ def run(
             if grows >= max_grow:
                 raise CapacityError(
                     f"{where}, still after {grows} growths to (slots, incident, neighbours) "
-                    f"= {_capacities(state)}: a cut-off r_cut + skin = "
+                    f"= {capacities(state)}: a cut-off r_cut + skin = "
                     f"{float(np.max(params.r_cut)) + model.skin:g} far above the default "
                     f"2.2 lists many candidate pairs per node, or the sample is being "
                     f"crushed together; pass max_grow to allow more growths")
-            old = _capacities(state)
+            old = capacities(state)
             state = grow(model, state, int(codes & OVERFLOW_BITS))
             warnings.warn(f"{where}: grew (slots, incident, neighbours) from {old} to "
-                          f"{_capacities(state)} and reran the chunk", CapacityWarning,
+                          f"{capacities(state)} and reran the chunk", CapacityWarning,
                           stacklevel=2)
             grows += 1
             continue

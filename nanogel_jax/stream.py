@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import io, simulate
+from . import capacity, io, simulate
 from .model import Model
 from .params import Params
 
@@ -194,11 +194,11 @@ def stream(
                 host = host.replace(stopped=_set_rows(host.stopped, r, True))
                 continue
             m, row, key = next_prepared()
-            caps = simulate._capacities(host)
-            row = simulate.fit_capacities(model, row, caps)
-            if simulate._capacities(row) != caps:  # the newcomer's table grew further
-                host = jax.tree_util.tree_map(np.asarray, simulate.fit_capacities(
-                    model, host, simulate._capacities(row)))
+            caps = capacity.capacities(host)
+            row = capacity.fit_capacities(model, row, caps)
+            if capacity.capacities(row) != caps:  # the newcomer's table grew further
+                host = jax.tree_util.tree_map(np.asarray, capacity.fit_capacities(
+                    model, host, capacity.capacities(row)))
             host = _set_rows(host, r, jax.tree_util.tree_map(np.asarray, row))
             rows_member[r], ran[r] = m, 0
             done["digest"][m] = key

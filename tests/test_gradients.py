@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import nanogel_jax as ng
-from nanogel_jax import kinetics, simulate
+from nanogel_jax import capacity, kinetics
 from nanogel_jax import observables as obs_lib
 from nanogel_jax.gradients import ensemble_sensitivities, estimators, value_and_grad
 from nanogel_jax.state import NEIGHBOUR_OVERFLOW
@@ -39,7 +39,7 @@ def test_pathwise_matches_central_differences_under_replay(x64):
     base = ng.Params(P=0.5)
     state = ng.prepare(model, ng.init_state(model, 0, dtype=jnp.float64), base,
                        n_equilibrate=0, notch=False)
-    state = simulate.grow(model, state, NEIGHBOUR_OVERFLOW)
+    state = capacity.grow(model, state, NEIGHBOUR_OVERFLOW)
     params = base.replace(U0_labile=78.0)  # labile 1.3 bonds break and reform
     n = 2000
     _, traj = ng.run(model, state, params, n, record_every=1, record_events=True,
@@ -68,7 +68,7 @@ def test_pathwise_small_replay_matches_central_differences(x64):
     base = ng.Params(P=0.5)
     state = ng.prepare(model, ng.init_state(model, 0, dtype=jnp.float64), base,
                        n_equilibrate=0, notch=False)
-    state = simulate.grow(model, state, NEIGHBOUR_OVERFLOW)
+    state = capacity.grow(model, state, NEIGHBOUR_OVERFLOW)
     params = base.replace(U0_labile=76.0)
     n = 300
     _, traj = ng.run(model, state, params, n, record_every=1, record_events=True,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import nanogel_jax as ng
-from nanogel_jax import simulate
+from nanogel_jax import capacity, simulate
 from nanogel_jax.state import NEIGHBOUR_OVERFLOW, SLOT_OVERFLOW
 
 OBS = ("n_total", "n_labile", "energy")
@@ -256,7 +256,7 @@ def test_a_diverging_dt_stops_at_its_first_overflow_naming_the_stability_limit()
 def test_grow_neighbour_list():
     model = ng.make_model(4, 5)
     state = ng.init_state(model, 0)
-    grown = simulate.grow(model, state, NEIGHBOUR_OVERFLOW | SLOT_OVERFLOW)
+    grown = capacity.grow(model, state, NEIGHBOUR_OVERFLOW | SLOT_OVERFLOW)
     assert grown.neighbours.idx.shape[-1] > state.neighbours.idx.shape[-1]
     assert grown.bonds.capacity > state.bonds.capacity
     out, _ = ng.run(model, grown, ng.Params(), 100)
@@ -319,10 +319,10 @@ def test_a_state_fitted_to_larger_capacities_runs_the_same_numbers(small):
     """Padding a state to the capacities of a grown one (more slots, incident entries
     and unit neighbours; how a refilled batch takes a newcomer) changes no number."""
     model, params, state = small
-    grown = simulate.grow(model, state, SLOT_OVERFLOW | NEIGHBOUR_OVERFLOW)
-    fitted = simulate.fit_capacities(model, state, simulate._capacities(grown))
-    assert simulate._capacities(fitted) == simulate._capacities(grown)
-    assert simulate._capacities(fitted) != simulate._capacities(state)
+    grown = capacity.grow(model, state, SLOT_OVERFLOW | NEIGHBOUR_OVERFLOW)
+    fitted = capacity.fit_capacities(model, state, capacity.capacities(grown))
+    assert capacity.capacities(fitted) == capacity.capacities(grown)
+    assert capacity.capacities(fitted) != capacity.capacities(state)
     a, ta = ng.run(model, state, params, 300, record_every=100, observables=OBS)
     b, tb = ng.run(model, fitted, params, 300, record_every=100, observables=OBS)
     np.testing.assert_array_equal(np.asarray(a.positions), np.asarray(b.positions))

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import cache, simulate
+from .. import cache, capacity, simulate
 from ..model import Model
 from ..simulate import BATCH_AXIS
 from ..params import Params, validate
@@ -72,7 +72,7 @@ def _inputs(model, state, params, n_steps, estimator, events, record_every, chec
             raise ValueError(f"events must have shape {want + ('C',)} (one row of slot states "
                              f"per step), got {events.shape}")
         while events.shape[-1] > state.bonds.capacity:
-            state = simulate.grow(model, state, SLOT_OVERFLOW)
+            state = capacity.grow(model, state, SLOT_OVERFLOW)
         pad = state.bonds.capacity - events.shape[-1]
         events = np.pad(events, [(0, 0)] * (events.ndim - 1) + [(0, pad)])
         xs = jnp.asarray(events, state.positions.dtype)
@@ -96,7 +96,7 @@ def _grown(model, state, call, error_of, max_grow: int = 6):
         if not codes & OVERFLOW_BITS:
             estimators.raise_on_error(codes)
             return out
-        state = simulate.grow(model, state, codes & OVERFLOW_BITS)
+        state = capacity.grow(model, state, codes & OVERFLOW_BITS)
     estimators.raise_on_error(codes)
     return out
 

@@ -1,0 +1,81 @@
+"""Fixed capacities of a state: the bond slots, the incident entries per node and the
+unit neighbours, grown on the host when a run overflows one of them, and a state padded
+to the capacities of another so that both can share a batch.
+
+jax-md's ``allocate`` cannot run under ``jit``/``vmap`` (jax-md issues 101, 192), so the
+driver (:mod:`nanogel_jax.simulate`) turns an overflow bit into :func:`grow` here and
+reruns its chunk. Empty slots, zero-signed incident entries and the neighbour list's
+fill index add nothing to any force or draw: a larger capacity changes no number.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from . import candidates
+from .model import Model
+from .state import INCIDENT_OVERFLOW, NEIGHBOUR_OVERFLOW, SLOT_OVERFLOW, NetworkState
+
+
+def capacities(state: NetworkState) -> tuple[int, int, int]:
+    """``(slots, incident entries per node, unit neighbours)`` of a state or a batch."""
+    return (state.bonds.capacity, state.bonds.incident_capacity,
+            state.neighbours.idx.shape[-1])
+
+
+def _resized(bonds, slots: int, incident: int, batch: tuple) -> Any:
+    """``bonds`` padded with empty slots to ``slots``, its incident lists rebuilt with
+    ``incident`` entries per node."""
+    pad = [(0, 0)] * len(batch) + [(0, slots - bonds.capacity)]
+    bonds = bonds.replace(**{f: jnp.pad(getattr(bonds, f), pad) for f in (
+        "i", "j", "occupied", "weight", "labile", "bonded", "rank_i", "rank_j")})
+
+    def lists(b):
+        return candidates.incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1], incident)
+
+    for _ in batch:
+        lists = jax.vmap(lists)
+    inc, sign, ri, rj, _ = lists(bonds)
+    return bonds.replace(incident=inc, incident_sign=sign.astype(bonds.weight.dtype),
+                         rank_i=ri, rank_j=rj)
+
+
+def grow(model: Model, state: NetworkState, error: int) -> NetworkState:
+    """Enlarge whichever capacity ``error`` says overflowed (host side, outside ``jit``)."""
+    bonds = state.bonds
+    batch = state.step.shape  # () or (B,)
+    C = bonds.capacity
+    C += max(64, 64 * math.ceil(0.5 * C / 64)) if error & SLOT_OVERFLOW else 0
+    M = bonds.incident_capacity + (4 if error & INCIDENT_OVERFLOW else 0)
+    if error & (SLOT_OVERFLOW | INCIDENT_OVERFLOW):
+        bonds = _resized(bonds, C, M, batch)
+    neighbours = state.neighbours
+    if error & NEIGHBOUR_OVERFLOW:
+        centres = state.positions.reshape((-1,) + state.positions.shape[-3:])[0, :, 0, :]
+        extra = max(4, neighbours.idx.shape[-1] // 2)
+        fresh = candidates.allocate_unit_neighbours(model.neighbor_fn, centres, extra)
+        neighbours = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, batch + x.shape), fresh)
+    return state.replace(bonds=bonds, neighbours=neighbours)
+
+
+def fit_capacities(model: Model, state: NetworkState, target: tuple[int, int, int]):
+    """``state`` (one realisation or a batch) padded to ``target`` capacities (slots, incident
+    entries per node, unit neighbours), each at least its own: empty slots, zero-signed
+    incident entries and the list's fill index add nothing to any force or draw, so the
+    numbers of a run do not change (realisations of one batch need one shape)."""
+    C, M, K = (max(a, b) for a, b in zip(target, capacities(state)))
+    bonds, neighbours = state.bonds, state.neighbours
+    if (C, M) != (bonds.capacity, bonds.incident_capacity):
+        bonds = _resized(bonds, C, M, state.step.shape)
+    if K > neighbours.idx.shape[-1]:
+        pad = [(0, 0)] * (neighbours.idx.ndim - 1) + [(0, K - neighbours.idx.shape[-1])]
+        neighbours = dataclasses.replace(
+            neighbours, idx=jnp.pad(neighbours.idx, pad,
+                                    constant_values=model.topology.n_units),
+            max_occupancy=K)
+    return state.replace(bonds=bonds, neighbours=neighbours)

@@ -67,12 +67,16 @@ def _rows(tree, rows):
     return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], tree)
 
 
-def _set_rows(tree, rows, values):
+def _writable(tree):
+    """A host copy of ``tree`` whose arrays rows can be written into."""
+    return jax.tree_util.tree_map(np.array, tree)
+
+
+def _set_row(tree, row, values) -> None:
+    """Write ``values`` (one member) into row ``row`` of a :func:`_writable` batch."""
     def put(x, v):
-        x = np.array(x)
-        x[rows] = v
-        return x
-    return jax.tree_util.tree_map(put, tree, values)
+        x[row] = v
+    jax.tree_util.tree_map(put, tree, values)
 
 
 def _read_parts(folder: Path | None, n: int):
@@ -170,12 +174,12 @@ def stream(
         state, _ = simulate.run(model, state, p, chunk_steps, record_every=record_every,
                                 stop=stop)
         ran += chunk_steps
-        host = jax.tree_util.tree_map(np.asarray, state)
-        over = live & (host.stopped | (ran >= n_steps))
-        if not np.any(over):
+        over = live & (np.asarray(state.stopped) | (ran >= n_steps))
+        if not np.any(over):  # the batch stays on the device
             if progress:
                 progress.update(int(live.sum()) * chunk_steps)
             continue
+        host = _writable(state)
         members = rows_member[over]
         done["stopped"][members] = host.stopped[over]
         done["stop_step"][members] = host.stop_step[over]
@@ -191,15 +195,15 @@ def stream(
         rows_member = np.where(over, -1, rows_member)
         for r in np.flatnonzero(over):
             if not (waiting or pool):
-                host = host.replace(stopped=_set_rows(host.stopped, r, True))
+                host.stopped[r] = True
                 continue
             m, row, key = next_prepared()
             caps = capacity.capacities(host)
             row = capacity.fit_capacities(model, row, caps)
             if capacity.capacities(row) != caps:  # the newcomer's table grew further
-                host = jax.tree_util.tree_map(np.asarray, capacity.fit_capacities(
-                    model, host, capacity.capacities(row)))
-            host = _set_rows(host, r, jax.tree_util.tree_map(np.asarray, row))
+                host = _writable(capacity.fit_capacities(model, host,
+                                                         capacity.capacities(row)))
+            _set_row(host, r, jax.tree_util.tree_map(np.asarray, row))
             rows_member[r], ran[r] = m, 0
             done["digest"][m] = key
         state = host

@@ -6,6 +6,13 @@ Usage: ``python benchmarks/designs.py DESIGN [--work DIR] [--out ...json]``
 * ``constant-stress``: ``nanogel weibull`` on 12x15, P = 0.5 .. 1.0 (6 values) x the 10
   default stresses x 8 seeds, horizon 1e4 steps, RK4 dt = 0.01: 4.8e6 sample-steps
   as designed (a realisation that fractures stops costing work, so fewer run).
+* ``constant-stress-fast``: the same with ``--preset fast`` (Euler dt = 0.04, the same
+  100 tau: 2500 steps, checks every 50), compared with the ``constant-stress`` row
+  where that design has run: for every (P, stress) the exact 95% binomial interval of
+  the default's p_b and whether the fast p_b lies in it, and the maximum-likelihood
+  sigma_b of every P from both with their intervals. The two settings prepare the same
+  networks (same seeds, same digests, checked) but draw their kinetics at different
+  steps, so the comparison is statistical.
 * ``stretch``, ``stretch-fast``: ``nanogel stretch`` on 12x15 at V = 1e-3 d/tau
   (``--units intra``), P = 0.8 and 1.0 paired, 8 seeds, to strain 0.6, with the
   default integrator (RK4 dt = 0.01) and with ``--preset fast`` (Euler dt = 0.04).
@@ -40,6 +47,8 @@ STRETCH = [*SAMPLE, "--P", "0.8", "--P", "1.0", "--paired", "--seeds", "8", "--u
            "intra", "--speed", "1e-3", "--max-strain", "0.6"]
 DESIGNS = {
     "constant-stress": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8", "--horizon", "10000"]),
+    "constant-stress-fast": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8", "--preset",
+                                         "fast"]),
     "stretch": ("stretch", STRETCH),
     "stretch-fast": ("stretch", [*STRETCH, "--preset", "fast"]),
 }
@@ -62,6 +71,55 @@ def _sample_steps(command: str, folder: Path, result: dict) -> dict:
     return {"executed": int(n_records * result["record_every_steps"] * members)}
 
 
+def _members(folder: Path) -> dict[str, np.ndarray]:
+    """Every member's outcome from the stream parts of a constant-stress run folder."""
+    parts = [np.load(p) for p in sorted((folder / "parts").glob("stream-*.npz"))]
+    order = np.argsort(np.concatenate([p["member"] for p in parts]))
+    return {k: np.concatenate([p[k] for p in parts])[order]
+            for k in ("stopped", "stop_step", "digest")}
+
+
+def compare_constant_stress(fast: Path, default: Path) -> dict:
+    """The fast constant-stress design against the default one (see the module
+    docstring): per (P, stress) whether the fast p_b lies in the exact 95% binomial
+    interval of the default's, and sigma_b of every P from both."""
+    from scipy.stats import binomtest
+
+    a, b = (json.loads((f / "result.json").read_text()) for f in (fast, default))
+    ma, mb = _members(fast), _members(default)
+    if not np.array_equal(ma["digest"], mb["digest"]):
+        raise ValueError(f"{fast} and {default} did not prepare the same networks")
+    both = ma["stopped"] & mb["stopped"]
+    dt = (a["params"]["dt"], b["params"]["dt"])
+    lag = ma["stop_step"][both] * dt[0] - mb["stop_step"][both] * dt[1]
+    members = {"n": int(ma["stopped"].size),
+               "outcome_differs": int(np.sum(ma["stopped"] != mb["stopped"])),
+               "fracture_time_tau": [float(np.mean(ma["stop_step"][both] * dt[0])),
+                                     float(np.mean(mb["stop_step"][both] * dt[1]))],
+               "fracture_time_difference_tau": {"mean": float(np.mean(lag)),
+                                                "sd": float(np.std(lag, ddof=1)),
+                                                "largest": float(np.max(np.abs(lag)))},
+               "check_tau": [a["check_every_steps"] * dt[0], b["check_every_steps"] * dt[1]]}
+    points, inside = [], 0
+    for P, e in b["per_P"].items():
+        for i, sigma in enumerate(e["sigma"]):
+            k_fast, k = a["per_P"][P]["n_broken"][i], e["n_broken"][i]
+            ci = binomtest(k, e["n"]).proportion_ci(method="exact")
+            ok = ci.low <= k_fast / e["n"] <= ci.high
+            inside += ok
+            points.append({"P": P, "sigma": sigma, "n": e["n"], "broken_fast": k_fast,
+                           "broken_default": k, "default_ci95": [ci.low, ci.high],
+                           "inside": bool(ok)})
+    sb = {name: r["sigma_b_of_P"] for name, r in (("fast", a), ("default", b))}
+    return {"members": members, "points": points, "inside": int(inside),
+            "n_points": len(points),
+            "broken_fast": int(sum(q["broken_fast"] for q in points)),
+            "broken_default": int(sum(q["broken_default"] for q in points)),
+            "sigma_b": {"P": sb["default"]["P"],
+                        **{f"{k}_{n}": sb[n][k] for n in sb for k in ("sigma_b",
+                                                                      "sigma_b_ci95")}}}
+
+
 def run(design: str, work: Path, resume: bool) -> dict:
     command, argv = DESIGNS[design]
     folder = work / design
@@ -81,6 +139,13 @@ def run(design: str, work: Path, resume: bool) -> dict:
     if command == "weibull":
         row["p_break"] = {P: e["p_break"] for P, e in result["per_P"].items()}
         row["sigma"] = result["sigma"]
+        row["horizon_steps"] = result["horizon_steps"]
+        row["preset"] = result.get("preset", {}).get("name", "default")
+        row["dt"] = result["params"]["dt"]
+        if design == "constant-stress-fast" and (work / "constant-stress"
+                                                 / "result.json").exists():
+            row["against_default"] = compare_constant_stress(folder,
+                                                             work / "constant-stress")
     else:
         row["fracture_strain"] = {P: e["fracture_strain"] for P, e in result["per_P"].items()}
     row["sample_steps_per_s"] = row["sample_steps"]["executed"] / wall
@@ -105,6 +170,21 @@ def main_(argv=None) -> int:
     for r in data["rows"].values():
         print(f"| {r['design']} | {r['wall_min']:.1f} | {r['sample_steps']['executed']:.3g} | "
               f"{r['sample_steps_per_s']:.0f} | {r['load_average'][0]:.1f} |")
+    c = row.get("against_default")
+    if c:
+        print(f"fast p_b inside the default's 95% binomial interval at {c['inside']} of "
+              f"{c['n_points']} points; broken {c['broken_fast']} fast, "
+              f"{c['broken_default']} default")
+        m = c["members"]
+        print(f"members: outcome differs in {m['outcome_differs']} of {m['n']}; fracture "
+              f"time fast minus default {m['fracture_time_difference_tau']['mean']:+.2f} "
+              f"(sd {m['fracture_time_difference_tau']['sd']:.2f}) tau, checks every "
+              f"{m['check_tau'][0]:g} / {m['check_tau'][1]:g} tau")
+        sb = c["sigma_b"]
+        for i, P in enumerate(sb["P"]):
+            print(f"  P = {P:g}: sigma_b fast {sb['sigma_b_fast'][i]} "
+                  f"{sb['sigma_b_ci95_fast'][i]}, default {sb['sigma_b_default'][i]} "
+                  f"{sb['sigma_b_ci95_default'][i]}")
     print(f"wrote {out}")
     return 0
 

@@ -253,9 +253,7 @@ def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notc
 
     Returns ``(bonds, neighbours, refreshed_at, error_bits)``.
     """
-    d = jax.lax.stop_gradient(positions - refreshed_at)
-    # any(), not max(): a batched max-reduce is a separate library kernel on the CPU.
-    own = jnp.any(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] > (0.5 * skin) ** 2)
+    own = moved_half_skin(positions, refreshed_at, skin)
     moved = own
     if batch_axis is not None:
         moved = jax.lax.psum(own.astype(jnp.int32), batch_axis) > 0
@@ -271,6 +269,70 @@ def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notc
         return (*args, jnp.int32(0))
 
     return jax.lax.cond(allowed & moved, do_refresh, keep, (bonds, neighbours, refreshed_at))
+
+
+def moved_half_skin(positions, refreshed_at, skin: float):
+    """Whether a node of the realisation (the last three axes) has moved more than half
+    the skin since the last refresh (the Verlet criterion of :func:`refresh_if_moved`)."""
+    d = jax.lax.stop_gradient(positions - refreshed_at)
+    # any(), not max(): a batched max-reduce is a separate library kernel on the CPU.
+    return jnp.any(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] > (0.5 * skin) ** 2,
+                   axis=(-2, -1))
+
+
+def refresh_members(bonds: BondTable, neighbours, refreshed_at, positions, due, refresh_some,
+                    group: int):
+    r"""Refresh the members ``due`` (``(B,)`` bool) of a batch; the others keep theirs.
+
+    The batched form of :func:`refresh_if_moved`. ``refresh_some(rows, bonds,
+    neighbours) -> (bonds, neighbours, error_bits)`` refreshes the members ``rows`` (a
+    ``vmap`` of :func:`refresh`) given their tables. One of three branches runs:
+
+    * no member due: nothing;
+    * at most ``group`` due: those members are gathered, refreshed together and written
+      back, so the work is that of ``group`` members, not of the batch (in a batch whose
+      members deform at their own pace, a constant-stress sweep, one or two move on a
+      given step);
+    * more: the whole batch is refreshed and the due members take their new tables (a
+      stretch, whose members move together).
+
+    Each member refreshes at the steps it would alone, with the same numbers.
+
+    Returns ``(bonds, neighbours, refreshed_at, error_bits (B,))``.
+    """
+    B = due.shape[0]
+    K = max(1, min(int(group), B))
+    err0 = jnp.zeros(B, jnp.int32)
+
+    def nothing(tables):
+        return (*tables, err0)
+
+    def some(tables):
+        bonds, neighbours, refreshed_at = tables
+        rows = jnp.nonzero(due, size=K, fill_value=B)[0]  # B: no member (dropped)
+        at = jnp.minimum(rows, B - 1)
+        nb, nn, e = refresh_some(at, jax.tree_util.tree_map(lambda x: x[at], bonds),
+                                 jax.tree_util.tree_map(lambda x: x[at], neighbours))
+
+        def put(x, v):
+            return x.at[rows].set(v, mode="drop")
+
+        return (jax.tree_util.tree_map(put, bonds, nb),
+                jax.tree_util.tree_map(put, neighbours, nn), put(refreshed_at, positions[at]),
+                put(err0, e.astype(jnp.int32)))
+
+    def every(tables):
+        nb, nn, e = refresh_some(jnp.arange(B), *tables[:2])
+
+        def pick(old, new):
+            return jnp.where(due.reshape((B,) + (1,) * (old.ndim - 1)), new, old)
+
+        new = jax.tree_util.tree_map(pick, tables, (nb, nn, positions))
+        return (*new, jnp.where(due, e, 0).astype(jnp.int32))
+
+    n_due = jnp.sum(due.astype(jnp.int32))
+    branch = (n_due > 0).astype(jnp.int32) + (n_due > K).astype(jnp.int32)
+    return jax.lax.switch(branch, (nothing, some, every), (bonds, neighbours, refreshed_at))
 
 
 def remove_unit_pair(bonds: BondTable, unit_a, unit_b) -> BondTable:
@@ -290,5 +352,7 @@ __all__ = [
     "table_from_pairs",
     "refresh",
     "refresh_if_moved",
+    "moved_half_skin",
+    "refresh_members",
     "remove_unit_pair",
 ]

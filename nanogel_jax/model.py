@@ -192,11 +192,11 @@ class Model:
         return positions.at[clamped].set(
             reference[clamped] + params.speed * t * jnp.asarray(vel, positions.dtype))
 
-    def new_pair_labile(self, state: NetworkState, params: Params):
-        """Types of the pairs the candidate refresh inserts into this realisation's table
-        (``chemistry.new_pair_labile``; ``None``: all labile)."""
-        return chemistry_lib.new_pair_labile(self.chemistry, state.key, params.P,
-                                             self.topology.n_perimeter, state.positions.dtype)
+    def new_pair_labile(self, key, params: Params, dtype):
+        """Types of the pairs the candidate refresh inserts into the table of the
+        realisation of ``key`` (``chemistry.new_pair_labile``; ``None``: all labile)."""
+        return chemistry_lib.new_pair_labile(self.chemistry, key, params.P,
+                                             self.topology.n_perimeter, dtype)
 
     def energy(self, positions, bonds: BondTable, params: Params):
         """Total energy: network plus the potential of the constant edge forces."""
@@ -324,30 +324,38 @@ def member(states: NetworkState, b: int) -> NetworkState:
     return jax.tree_util.tree_map(lambda x: np.asarray(x[b]), states)
 
 
-def make_step(model: Model, replay: bool = False, batch_axis: str | None = None):
+def refreshes(model: Model, replay: bool = False) -> bool:
+    """Whether the step refreshes the candidate pairs (formation needs them)."""
+    return (model.kinetics or replay) and model.reform
+
+
+def make_step(model: Model, replay: bool = False, batch_axis: str | None = None,
+              refresh: bool = True):
     """Build ``step(state, params, refresh_now[, weight]) -> state`` for one realisation.
 
     ``refresh_now`` is a scalar bool shared by the whole batch (so ``lax.cond`` stays a
     real branch under ``vmap``). With ``replay=True`` the kinetics is replaced by the
     recorded connected weights ``weight`` of this step (no random draws). ``batch_axis``
     names the ``vmap`` axis the step will run under (``None`` for one realisation), so
-    that branches on rare events are taken for the batch as a whole.
+    that branches on rare events are taken for the batch as a whole. ``refresh=False``
+    leaves step 1 out, for a batch whose refresh runs before the step
+    (:func:`make_batch_refresh`, whose error bits the step takes as ``refresh_error``).
     """
     integrator = integrators.get(model.integrator)
-    use_kinetics = model.kinetics or replay
-    refreshing = use_kinetics and model.reform
+    refreshing = refreshes(model, replay) and refresh
     inter_valence = model.topology.inter_valence
 
-    def step(state: NetworkState, params: Params, refresh_now, weight=None):
+    def step(state: NetworkState, params: Params, refresh_now, weight=None,
+             refresh_error=None):
         # A stopped or failed realisation keeps its state (it "freezes").
         frozen = (state.error != 0) | state.stopped
         bonds, neighbours, refreshed_at = state.bonds, state.neighbours, state.refreshed_at
-        err = jnp.int32(0)
+        err = jnp.int32(0) if refresh_error is None else refresh_error
         if refreshing:
             bonds, neighbours, refreshed_at, err = candidates.refresh_if_moved(
                 bonds, neighbours, refreshed_at, state.positions, state.notch,
                 params.r_cut + model.skin, model.skin, refresh_now, batch_axis, frozen,
-                model.new_pair_labile(state, params))
+                model.new_pair_labile(state.key, params, state.positions.dtype))
         geometry = potentials.slot_components(state.positions, bonds)  # shared with k1
         if replay:
             bonds = bonds.replace(weight=weight.astype(bonds.weight.dtype),
@@ -383,3 +391,48 @@ def make_step(model: Model, replay: bool = False, batch_axis: str | None = None)
         )
 
     return step
+
+
+# Members of a batch refreshed together by make_batch_refresh (see there).
+REFRESH_GROUP = 4
+
+
+def make_batch_refresh(model: Model, params_axes, group: int = REFRESH_GROUP):
+    """Build ``refresh(states, params, refresh_now) -> states``: step 1 of
+    :func:`make_step` for a batch, run before the batch's ``vmap`` of the rest of the
+    step (``make_step(..., refresh=False)``).
+
+    Only the members that have moved more than skin/2 since their last refresh (and are
+    not frozen) are refreshed, ``group`` at a time (``candidates.refresh_members``),
+    each as :func:`make_step` would refresh it alone. Returns the states and the error
+    bits of the refresh per member, which the step takes as its ``refresh_error``.
+    ``params_axes``: ``0`` for the fields
+    of ``params`` given per member, ``None`` for the shared ones (as ``vmap``'s
+    ``in_axes``).
+    """
+
+    def refresh_one(bonds, neighbours, positions, notch, key, params):
+        return candidates.refresh(bonds, neighbours, positions, notch,
+                                  params.r_cut + model.skin,
+                                  model.new_pair_labile(key, params, positions.dtype))
+
+    refresh_vmapped = jax.vmap(refresh_one, in_axes=(0, 0, 0, 0, 0, params_axes))
+
+    def refresh(states: NetworkState, params: Params, refresh_now):
+        frozen = (states.error != 0) | states.stopped
+        due = refresh_now & ~frozen & candidates.moved_half_skin(
+            states.positions, states.refreshed_at, model.skin)
+
+        def refresh_some(rows, bonds, neighbours):
+            p = jax.tree_util.tree_map(lambda x, a: x if a is None else x[rows], params,
+                                       params_axes, is_leaf=lambda x: x is None)
+            return refresh_vmapped(bonds, neighbours, states.positions[rows],
+                                   states.notch[rows], states.key[rows], p)
+
+        bonds, neighbours, refreshed_at, err = candidates.refresh_members(
+            states.bonds, states.neighbours, states.refreshed_at, states.positions, due,
+            refresh_some, group)
+        return states.replace(bonds=bonds, neighbours=neighbours,
+                              refreshed_at=refreshed_at), err
+
+    return refresh

@@ -7,7 +7,8 @@ typed, notched) with the default, so a fast pull starts from the network a defau
 of the same seed starts from and the two compare seed by seed.
 
 Where the fast preset is validated, against the default on paired seeds (fracture strain
-within 5% at a 95% interval, stress below yield within 2% of the peak;
+within 5% at a 95% interval, stress below yield within 2% of the peak, p_b(sigma) within
+its binomial interval;
 ``nanogel readings run validation``, docs/reproduction.md, "Validation of the fast
 setting"): :data:`FAST_VALIDATION`. Every result that used it records the preset.
 """
@@ -25,7 +26,9 @@ FAST_VALIDATION = (
     "fracture strain within 0.3% and the stress below yield within 1.0% of RK4, the "
     "healing (P = 0.8) pulls consistent within the resolution of 8 paired seeds; on "
     "12x15 at 1e-3 d/tau the all-stable fracture strain within 0.3% and its stress below "
-    "yield within 1.3% (docs/reproduction.md, 'Validation of the fast setting')")
+    "yield within 1.3%; at constant stress on 12x15 (6 P x 10 stresses x 8 seeds, 100 "
+    "tau) the same outcome for all 480 realisations, so every p_b equal, fracture times "
+    "within -0.1 +- 1.4 tau (docs/reproduction.md, 'Validation of the fast setting')")
 
 
 def check_preset(name: str, integrator: str, dt) -> dict:

@@ -35,7 +35,7 @@ from . import observables as observables_lib
 from .capacity import capacities, grow
 from .distributed import BATCH_MESH_AXIS
 from .errors import CapacityError, CapacityWarning, CutOffWarning, NonFiniteError
-from .model import Model, make_step
+from .model import Model, make_batch_refresh, make_step, refreshes
 from .params import Params, validate
 from .state import (
     OVERFLOW_BITS,
@@ -100,13 +100,25 @@ def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, .
 
 def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, batched,
                     params_axes, stop, mesh):
-    step = make_step(model, replay=replay, batch_axis=BATCH_AXIS if batched else None)
+    # A batch refreshes only its members that moved, before the vmap of the rest of the
+    # step (model.make_batch_refresh); one realisation refreshes inside its step.
+    batch_refresh = batched and refreshes(model, replay)
+    step = make_step(model, replay=replay, batch_axis=BATCH_AXIS if batched else None,
+                     refresh=not batch_refresh)
     obs = observables_lib.get(names)
     stop_fn = observables_lib.get((stop,))[stop] if stop else None
     n_records = n_steps // record_every
 
     def observe_one(st, params):
         return {n: f(model, st, params) for n, f in obs.items()}
+
+    def check_and_observe(st, params):
+        """The stop check of one realisation after a block of steps, and its records."""
+        if stop_fn is not None:
+            hit = stop_fn(model, st, params) & ~st.stopped
+            st = st.replace(stopped=st.stopped | hit,
+                            stop_step=jnp.where(hit, st.step, st.stop_step))
+        return st, observe_one(st, params)
 
     def block(st, params, g, w):
         """``record_every`` steps of one realisation, then its stop check and records."""
@@ -117,17 +129,19 @@ def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, 
             return st, (st.bonds.connected() if record_events else None)
 
         st, ev = jax.lax.scan(one, st, (g, w))
-        if stop_fn is not None:
-            hit = stop_fn(model, st, params) & ~st.stopped
-            st = st.replace(stopped=st.stopped | hit,
-                            stop_step=jnp.where(hit, st.step, st.stop_step))
-        return st, observe_one(st, params), ev
+        return (*check_and_observe(st, params), ev)
 
     observe = observe_one
     if batched:
-        block = jax.vmap(block, in_axes=(0, params_axes, None, 0 if replay else None),
-                         axis_name=BATCH_AXIS)
         observe = jax.vmap(observe_one, in_axes=(0, params_axes))
+        w_axis = 0 if replay else None
+        if batch_refresh:
+            block = _batch_block(model, step, make_batch_refresh(model, params_axes),
+                                 jax.vmap(check_and_observe, in_axes=(0, params_axes)),
+                                 params_axes, w_axis, record_events)
+        else:
+            block = jax.vmap(block, in_axes=(0, params_axes, None, w_axis),
+                             axis_name=BATCH_AXIS)
 
     def chunk(state, params, start, events):
         _TRACES[id(model)] += 1
@@ -171,6 +185,32 @@ def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, 
                                                           rows if replay else None),
                               out_specs=rows, check_vma=False)
     return jax.jit(chunk)
+
+
+def _batch_block(model, step, batch_refresh, check_and_observe, params_axes, w_axis,
+                 record_events):
+    """``record_every`` steps of a batch: each the refresh of the members that moved,
+    then the ``vmap`` of the rest of the step; then the stop checks and records. The
+    same shapes in and out as the ``vmap`` of one realisation's block."""
+    member_step = jax.vmap(step, in_axes=(0, params_axes, None, w_axis, 0),
+                           axis_name=BATCH_AXIS)
+
+    def block(states, params, g, w):
+        def one(st, xs):
+            gi, wi = xs
+            now = gi % model.refresh_every == 0
+            st, err = batch_refresh(st, params, now)
+            st = member_step(st, params, now, wi, err)
+            return st, (st.bonds.connected() if record_events else None)
+
+        # the recorded weights come per member, (B, record_every, C): scan over steps
+        ws = None if w is None else jnp.moveaxis(w, 1, 0)
+        states, ev = jax.lax.scan(one, states, (g, ws))
+        if ev is not None:
+            ev = jnp.moveaxis(ev, 0, 1)  # (record_every, B, C) -> (B, record_every, C)
+        return (*check_and_observe(states, params), ev)
+
+    return block
 
 
 def _pack(out):

@@ -294,3 +294,41 @@ def test_a_slow_pull_is_not_drag_dominated(tmp_path):
     s = r["per_P"]["1"]
     assert all(e is not None for e in s["fracture_strain"])
     assert np.max(s["drag_at_peak"]) < 0.25 * np.min(s["peak_stress"])
+
+
+def test_constant_stress_presets_hold_the_same_time():
+    """The constant-stress horizon is 100 tau under either preset, its checks at most
+    2.5 tau apart and dividing it; explicit steps are kept."""
+    from nanogel_jax.presets import PRESETS
+    from nanogel_jax.scenes.creep import CHECK_TAU, HORIZON_TAU, Creep, creep_config
+
+    assert creep_config("default") == Creep() == Creep(horizon=10_000, check_every=250)
+    assert creep_config("fast") == Creep(horizon=2500, check_every=50)
+    for name in PRESETS:
+        c = creep_config(name)
+        assert c.horizon * PRESETS[name]["dt"] == pytest.approx(HORIZON_TAU)
+        assert c.check_every * PRESETS[name]["dt"] <= CHECK_TAU + 1e-12
+    assert creep_config("fast", horizon=1000) == Creep(horizon=1000, check_every=50)
+    assert creep_config("default", horizon=700) == Creep(horizon=700, check_every=175)
+    assert creep_config("fast", horizon=97).check_every == 1  # a prime: every step
+    assert creep_config("fast", 400, 200) == Creep(horizon=400, check_every=200)
+    with pytest.raises(ValueError, match="horizon"):
+        creep_config("fast", horizon=0)
+
+
+def test_weibull_fast_preset_holds_100_tau_of_euler_steps(tmp_path):
+    """weibull --preset fast: Euler at dt = 0.04 under load for the default 100 tau
+    (2500 steps, checks every 50), the preparation at the default dt; the manifest holds
+    the steps, so the run resumes; result.json names the preset."""
+    out = tmp_path / "fast"
+    argv = ["weibull", *TINY, "--P", "1.0", "--stress", "0.004", "--seeds", "2",
+            "--preset", "fast", "--out", str(out)]
+    assert main(argv) == 0
+    r = json.loads((out / io.RESULT).read_text())
+    assert (r["horizon_steps"], r["check_every_steps"]) == (2500, 50)
+    assert r["params"]["dt"] == 0.04 and r["preset"]["name"] == "fast"
+    assert r["preparation"]["dt"] == 0.01
+    options = json.loads((out / io.MANIFEST).read_text())["options"]
+    assert (options["horizon"], options["check_every"]) == (2500, 50)
+    assert main([*argv, "--resume"]) == 0
+    assert json.loads((out / io.RESULT).read_text())["per_P"] == r["per_P"]

@@ -1,3 +1,4 @@
+import itertools
 import re
 
 import jax
@@ -93,6 +94,41 @@ def test_a_member_refreshes_when_it_moves_whatever_its_batchmates_do(small):
     assert not np.array_equal(np.asarray(together.refreshed_at[1]),
                               np.asarray(together.refreshed_at[0]))
     assert _leaves_equal(first, alone)
+
+
+def test_a_batch_refreshes_only_its_movers_in_groups(small):
+    """The batch refresh (model.make_batch_refresh) refreshes the members that have moved
+    skin/2: gathered where at most ``group`` are due, with the whole batch where more
+    are. Five members of which three are due, groups of four and of two: the due ones
+    take exactly the table a single-realisation refresh gives them and the others keep
+    theirs, every leaf bit for bit."""
+    from nanogel_jax import candidates
+    from nanogel_jax.model import make_batch_refresh
+
+    model, params, _ = small
+    states = [ng.init_state(model, s) for s in range(5)]
+    moved = [True, False, True, True, False]
+    # a stretch by 15% moves nodes beyond skin/2 = 0.1 and takes the unbonded pairs at
+    # 2 Delta (candidates within r_c + skin = 2.2) out of range
+    states = [s.replace(positions=s.positions * (1.15 if m else 1.0) + 0.01 * k)
+              for k, (s, m) in enumerate(zip(states, moved))]
+    batch = ng.stack_states(states)
+    axes = jax.tree_util.tree_map(lambda _: None, params)
+    outs = [jax.jit(lambda b, g=group: make_batch_refresh(model, axes, group=g)(
+        b, params, jnp.asarray(True)))(batch) for group in (4, 2)]
+    for (out, err), (k, (st, m)) in itertools.product(outs, enumerate(zip(states, moved))):
+        assert not np.any(np.asarray(err))
+        got = jax.tree_util.tree_map(lambda x, k=k: x[k], out)
+        if not m:
+            assert _leaves_equal(got, st), k
+            continue
+        bonds, neighbours, e = jax.jit(lambda st: candidates.refresh(
+            st.bonds, st.neighbours, st.positions, st.notch, params.r_cut + model.skin,
+            model.new_pair_labile(st.key, params, st.positions.dtype)))(st)
+        assert int(e) == 0
+        want = st.replace(bonds=bonds, neighbours=neighbours, refreshed_at=st.positions)
+        assert not _leaves_equal(want.bonds, st.bonds), k  # the refresh changed the table
+        assert _leaves_equal(got, want), k
 
 
 def test_no_recompilation_when_parameters_change(small):

@@ -242,7 +242,7 @@ def score_step(model: Model, positions_gradient: bool = True,
             bonds, neighbours, refreshed_at, err = candidates.refresh_if_moved(
                 bonds, neighbours, refreshed_at, state.positions, state.notch,
                 params.r_cut + model.skin, model.skin, refresh_now, batch_axis,
-                labile_of=model.new_pair_labile(state, params))
+                labile_of=model.new_pair_labile(state.key, params, state.positions.dtype))
         _, r = potentials.slot_vectors(state.positions, bonds)
         sg = jax.lax.stop_gradient
         u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)

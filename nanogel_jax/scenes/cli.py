@@ -162,7 +162,6 @@ def add_scene_options(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds:
 
 
 def _stretch_options(p: argparse.ArgumentParser) -> None:
-    from ..presets import FAST_VALIDATION, PRESETS
     from .stretch import Stretch
 
     d = Stretch()
@@ -174,8 +173,14 @@ def _stretch_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--confirm-strain", type=float, default=d.confirm_strain,
                    help="strain over which a sample must stay disconnected for its fracture "
                    "to count")
+    _preset_option(g, "pull")
+
+
+def _preset_option(g, phase: str) -> None:
+    from ..presets import FAST_VALIDATION, PRESETS
+
     g.add_argument("--preset", choices=sorted(PRESETS), default="default",
-                   help="integrator of the pull: default = RK4, dt = 0.01 tau; fast = "
+                   help=f"integrator of the {phase}: default = RK4, dt = 0.01 tau; fast = "
                    "explicit Euler, dt = 0.04 tau (about 16x fewer force evaluations); "
                    "both prepare the sample with the default. Validation: "
                    + FAST_VALIDATION.replace("%", "%%"))
@@ -183,10 +188,10 @@ def _stretch_options(p: argparse.ArgumentParser) -> None:
 
 def register(sub) -> None:
     from ..cli import Formatter, command_help
-    from .creep import Creep
-    from .stretch import Stretch
+    from .creep import CHECK_TAU, HORIZON_TAU, Creep, creep_config
     from .rate_cli import rate_sweep_command
     from .stress_cli import creep_command, weibull_command
+    from .stretch import Stretch
     from .stretch_cli import stretch_command
 
     p = sub.add_parser("stretch", formatter_class=Formatter, help=command_help("stretch"))
@@ -215,17 +220,21 @@ def register(sub) -> None:
                    "all have fractured; the numbers of every record do not depend on it)")
     p.set_defaults(func=stretch_command, speed=DEFAULT_SPEED)
 
-    d = Creep()
     for name, func in (("creep", creep_command), ("weibull", weibull_command)):
         p = sub.add_parser(name, formatter_class=Formatter, help=command_help(name))
-        add_scene_options(p, sweep=("P", "stress"), seeds=8,
+        add_scene_options(p, sweep=("P", "stress"), seeds=8, preset=True,
                 sweep_defaults={"stress": f"{list(DEFAULT_STRESSES)}, see the description"})
         _units_option(p)
         g = p.add_argument_group("constant stress")
-        g.add_argument("--horizon", type=int, default=d.horizon,
-                       help="steps under load per realisation")
-        g.add_argument("--check-every", type=int, default=d.check_every,
-                       help="steps between fracture checks")
+        g.add_argument("--horizon", type=int, default=None,
+                       help=f"steps under load per realisation (default {HORIZON_TAU:g} tau: "
+                       f"{Creep.horizon} steps of dt 0.01; "
+                       f"{creep_config('fast').horizon} under --preset fast)")
+        g.add_argument("--check-every", type=int, default=None,
+                       help="steps between fracture checks (default every "
+                       f"{CHECK_TAU:g} tau at most: {Creep.check_every} steps of dt 0.01; "
+                       f"{creep_config('fast').check_every} under --preset fast)")
+        _preset_option(g, "loading")
         g.add_argument("--batch-size", type=int, default=DEFAULT_BATCH,
                        help="realisations run together: the realisations of every P and "
                        "stress go through one batch of this many, a fractured one's place "

@@ -55,6 +55,30 @@ class Creep:
                              f"({self.check_every})")
 
 
+# The horizon of the constant-stress commands and their most time between fracture
+# checks, in tau: 1e4 steps of the default dt = 0.01 (the publication's fractures happened
+# within about 1e4 steps) and a check every 250 of them.
+HORIZON_TAU = 100.0
+CHECK_TAU = 2.5
+
+
+def creep_config(preset: str = "default", horizon: int | None = None,
+                 check_every: int | None = None) -> Creep:
+    """The :class:`Creep` of an integrator preset (``nanogel_jax.presets``): ``horizon``
+    defaults to :data:`HORIZON_TAU` in the preset's steps, ``check_every`` to the largest
+    divisor of the horizon not above :data:`CHECK_TAU` in them (the default preset:
+    10000 and 250 steps of 0.01 tau; the fast preset: 2500 and 50 steps of 0.04 tau)."""
+    from ..presets import PRESETS
+
+    dt = PRESETS[preset]["dt"]
+    if horizon is None:
+        horizon = round(HORIZON_TAU / dt)
+    if check_every is None and isinstance(horizon, int) and horizon >= 1:
+        most = max(1, int(CHECK_TAU / dt + 1e-9))
+        check_every = max(d for d in range(1, min(most, horizon) + 1) if horizon % d == 0)
+    return Creep(horizon=horizon, check_every=check_every)
+
+
 def run_creep(model: Model, state, params: Params, config: Creep = Creep(),
               progress=False) -> dict[str, np.ndarray]:
     """Hold a prepared batch at ``params.stress`` for ``config.horizon`` steps.

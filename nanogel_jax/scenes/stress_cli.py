@@ -23,7 +23,7 @@ def weibull_command(args) -> int:
 def _constant_stress(args, fit: bool) -> int:
     from .. import plotting
     from ..analysis import weibull
-    from .creep import Creep, creep_sweep
+    from .creep import creep_config, creep_sweep
 
     model, params = model_and_params(args, loading="stress")
     Ps = sweep_values(args.P, [params.P])
@@ -37,7 +37,9 @@ def _constant_stress(args, fit: bool) -> int:
         raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
     if any(s <= 0 for s in sigmas):
         raise ValueError(f"--stress values must be > 0, got {sigmas}")
-    config = Creep(horizon=args.horizon, check_every=args.check_every)
+    config = creep_config(args.preset, args.horizon, args.check_every)
+    # the manifest records the steps the run holds (the preset's defaults as numbers)
+    args.horizon, args.check_every = config.horizon, config.check_every
     folder = io.open_run_folder(args.out or f"runs/{args.command}", args.command,
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)

@@ -26,8 +26,9 @@ from __future__ import annotations
 import jax
 
 from . import draws
+from .switches import MODEL
 
-CHEMISTRIES = ("pair", "any")
+CHEMISTRIES = MODEL["chemistry"].choices
 _CHEMISTRY_STREAM = 0xC4E3
 
 

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from . import io
 from .parameters import DEFAULTS, HELP, NAMES
+from .switches import MODEL, SAMPLE
 
 if TYPE_CHECKING:  # the options are built from parameters.py, without loading JAX
     from .params import Params
@@ -25,31 +26,10 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
 
     Fields named in ``sweep`` accept several values (``--P 0.8 --P 1.0``).
     """
-    g = p.add_argument_group("sample")
-    g.add_argument("--rows", type=int, default=12, help="rows of gel units")
-    g.add_argument("--cols", type=int, default=15, help="units per row")
-    g.add_argument("--row-gap", type=float, default=1.3, help="gap between facing rows (Delta)")
-    g.add_argument("--valence", type=int, default=5, help="interactions per node")
-    g.add_argument("--valence-counts-intra", action="store_true",
-                   help="count the 3 intra springs of a perimeter node in the valence "
-                   "(leaves 2 inter-unit bonds per node instead of 5)")
-    g.add_argument("--pick-order", choices=("shortest", "random"), default="shortest",
-                   help="order of initial bonds when the valence cap binds")
-    g = p.add_argument_group("model")
-    g.add_argument("--integrator", choices=("rk4", "heun", "euler"), default="rk4")
-    g.add_argument("--scheme", choices=("exact", "published"), default="exact",
-                   help="per-step kinetics update")
-    g.add_argument("--reform-law", choices=("published", "consistent"), default="published")
-    g.add_argument("--excluded-volume", action="store_true",
-                   help="never-bonded pairs closer than r_c repel")
-    g.add_argument("--chemistry", choices=("pair", "any"), default="pair",
-                   help="which pairs may form bonds: pair = chemistry drawn per node pair "
-                   "(stable with probability P; only labile pairs form), any = every pair "
-                   "may form a labile bond whatever P")
-    g.add_argument("--no-reform", action="store_true", help="broken bonds never reform")
-    g.add_argument("--refresh-every", type=int, default=1, help="steps between checks of "
-                   "the candidate refresh trigger (a node moved > skin/2)")
-    g.add_argument("--skin", type=float, default=0.2, help="candidate skin beyond r_c (Delta)")
+    for title, table in (("sample", SAMPLE), ("model", MODEL)):
+        g = p.add_argument_group(title)
+        for name, switch in table.items():
+            _add_switch(g, name, switch)
     g.add_argument("--x64", action="store_true", help="run in float64")
     g = p.add_argument_group("parameters")
     for name in NAMES:
@@ -61,6 +41,29 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
             default=None if unset else DEFAULTS[name],
             help=HELP[name] + _default_text(name, multi, sweep_defaults or {}, preset),
         )
+
+
+def _add_switch(g, name: str, switch) -> None:
+    """The option of one entry of ``switches.py``: a choice, a number, or a flag (which
+    turns a ``False`` default on, a ``True`` default off)."""
+    flag = switch.option(name)
+    if isinstance(switch.default, bool):  # given: the other value
+        g.add_argument(flag, action="store_true", help=switch.help)
+    elif switch.choices is not None:
+        g.add_argument(flag, choices=switch.choices, default=switch.default, help=switch.help)
+    else:
+        g.add_argument(flag, type=type(switch.default), default=switch.default,
+                       help=switch.help)
+
+
+def switch_values(args) -> dict:
+    """The sample and model choices of parsed options by their names in ``switches.py``
+    (a flag's value read back to the switch it sets)."""
+    out = {}
+    for name, switch in {**SAMPLE, **MODEL}.items():
+        value = getattr(args, switch.option(name).lstrip("-").replace("-", "_"))
+        out[name] = (value != switch.default) if isinstance(switch.default, bool) else value
+    return out
 
 
 def _default_text(name: str, multi: bool, sweep_defaults: dict[str, str],
@@ -103,16 +106,11 @@ def model_and_params(args, loading: str = "free", **overrides):
     params = Params(**values)
     integrator = preset["integrator"] if args.integrator == "rk4" else args.integrator
     check_model_options(args, params, integrator)
-    options = dict(
-        row_gap=args.row_gap, valence=args.valence,
-        intra_counts=args.valence_counts_intra, pick_order=args.pick_order,
-        integrator=integrator, scheme=args.scheme, reform_law=args.reform_law,
-        excluded_volume=args.excluded_volume, chemistry=args.chemistry,
-        reform=not args.no_reform, refresh_every=args.refresh_every, skin=args.skin,
-        loading=loading, r_cut=float(params.r_cut),
-    )
-    options.update(overrides)
-    model = make_model(args.rows, args.cols, **options)
+    options = switch_values(args)
+    rows, cols = options.pop("rows"), options.pop("cols")
+    options.update(integrator=integrator, loading=loading, r_cut=float(params.r_cut),
+                   **overrides)
+    model = make_model(rows, cols, **options)
     return model, params
 
 

@@ -40,9 +40,10 @@ from . import draws, potentials
 from .params import Params
 from .potentials import take
 from .state import NONFINITE_RATES, BondTable
+from .switches import MODEL
 
-SCHEMES = ("exact", "published")
-REFORM_LAWS = ("published", "consistent")
+SCHEMES = MODEL["scheme"].choices
+REFORM_LAWS = MODEL["reform_law"].choices
 # log(K dt) above which 1 - exp(-K dt) == 1 in float64 already; clipping there is exact.
 _LOG_KDT_MAX = 30.0
 _PRIORITY_STREAM = 0x9A1

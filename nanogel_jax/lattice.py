@@ -36,6 +36,9 @@ from collections import Counter
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .parameters import DEFAULTS
+from .switches import SAMPLE, SAMPLE_DEFAULTS
+
 SQRT3 = math.sqrt(3.0)
 # The unit of pulling speeds: d = 2 Delta, the diameter of a gel unit (speeds in d/tau).
 UNIT_DIAMETER = 2.0
@@ -157,11 +160,11 @@ def build_topology(
     rows: int,
     cols: int,
     *,
-    row_gap: float = 1.3,
-    valence: int = 5,
-    intra_counts: bool = False,
-    pick_order: str = "shortest",
-    r_cut: float = 2.0,
+    row_gap: float = SAMPLE_DEFAULTS["row_gap"],
+    valence: int = SAMPLE_DEFAULTS["valence"],
+    intra_counts: bool = SAMPLE_DEFAULTS["intra_counts"],
+    pick_order: str = SAMPLE_DEFAULTS["pick_order"],
+    r_cut: float = DEFAULTS["r_cut"],
 ) -> Topology:
     """Build the static topology of a ``rows x cols`` sample (docs/model.md s.3).
 
@@ -180,8 +183,9 @@ def build_topology(
         raise ValueError(f"row_gap must be > 0, got {row_gap}")
     if not r_cut > 1.0:
         raise ValueError(f"r_cut must be > 1 (the node distance), got {r_cut}")
-    if pick_order not in ("shortest", "random"):
-        raise ValueError(f"pick_order must be 'shortest' or 'random', got {pick_order!r}")
+    if pick_order not in SAMPLE["pick_order"].choices:
+        raise ValueError(f"pick_order must be one of {SAMPLE['pick_order'].choices}, got "
+                         f"{pick_order!r}")
     inter_valence = valence - 3 if intra_counts else valence
     if inter_valence < 1:
         raise ValueError(

@@ -38,6 +38,7 @@ from . import chemistry as chemistry_lib
 from .lattice import UNIT_DIAMETER, Topology, build_topology, initial_bonds
 from .params import Params
 from .state import NONFINITE_POSITIONS, BondTable, NetworkState
+from .switches import MODEL_DEFAULTS, SAMPLE
 
 LOADINGS = ("free", "stress", "velocity")
 
@@ -75,16 +76,16 @@ class Model:
     """
 
     topology: Topology
-    integrator: str = "rk4"
+    integrator: str = MODEL_DEFAULTS["integrator"]
     kinetics: bool = True
-    reform: bool = True
-    scheme: str = "exact"
-    reform_law: str = "published"
-    excluded_volume: bool = False
-    chemistry: str = "pair"
+    reform: bool = MODEL_DEFAULTS["reform"]
+    scheme: str = MODEL_DEFAULTS["scheme"]
+    reform_law: str = MODEL_DEFAULTS["reform_law"]
+    excluded_volume: bool = MODEL_DEFAULTS["excluded_volume"]
+    chemistry: str = MODEL_DEFAULTS["chemistry"]
     loading: str = "free"
-    refresh_every: int = 1
-    skin: float = 0.2
+    refresh_every: int = MODEL_DEFAULTS["refresh_every"]
+    skin: float = MODEL_DEFAULTS["skin"]
     slot_capacity: int | None = None
     incident_capacity: int | None = None
     rng: str = "hash"
@@ -237,7 +238,7 @@ def make_model(rows: int, cols: int, **options) -> Model:
     ``valence``, ``intra_counts``, ``pick_order``, ``r_cut``) and :class:`Model`.
     """
     _check_loaded_width(cols, options.get("loading", "free"))  # before building anything
-    topo_keys = {"row_gap", "valence", "intra_counts", "pick_order", "r_cut"}
+    topo_keys = (set(SAMPLE) - {"rows", "cols"}) | {"r_cut"}
     topo = build_topology(rows, cols, **{k: v for k, v in options.items() if k in topo_keys})
     return Model(topo, **{k: v for k, v in options.items() if k not in topo_keys})
 

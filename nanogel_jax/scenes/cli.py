@@ -18,6 +18,7 @@ the reading, its unit labels and the factors (model value = stated value x facto
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 from .. import units
 from ..cli_core import add_model_options
@@ -164,16 +165,18 @@ def add_scene_options(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds:
 def _stretch_options(p: argparse.ArgumentParser) -> None:
     from .stretch import Stretch
 
-    d = Stretch()
     g = p.add_argument_group("stretch")
-    g.add_argument("--max-strain", type=float, default=d.max_strain,
-                   help="end of the pull if not all have fractured")
-    g.add_argument("--record-strain", type=float, default=d.record_strain,
-                   help="strain between records")
-    g.add_argument("--confirm-strain", type=float, default=d.confirm_strain,
-                   help="strain over which a sample must stay disconnected for its fracture "
-                   "to count")
+    for name in ("max_strain", "record_strain", "confirm_strain"):
+        f = config_field(Stretch, name)
+        g.add_argument("--" + name.replace("_", "-"), type=type(f.default), default=f.default,
+                       help=f.metadata["help"])
     _preset_option(g, "pull")
+
+
+def config_field(config: type, name: str) -> dataclasses.Field:
+    """Field ``name`` of a scene configuration (``Stretch``, ``Creep``): the default and
+    the help line (``metadata["help"]``) of its option have their one home there."""
+    return next(f for f in dataclasses.fields(config) if f.name == name)
 
 
 def _preset_option(g, phase: str) -> None:
@@ -226,14 +229,15 @@ def register(sub) -> None:
                 sweep_defaults={"stress": f"{list(DEFAULT_STRESSES)}, see the description"})
         _units_option(p)
         g = p.add_argument_group("constant stress")
+        fast = creep_config("fast")
         g.add_argument("--horizon", type=int, default=None,
-                       help=f"steps under load per realisation (default {HORIZON_TAU:g} tau: "
-                       f"{Creep.horizon} steps of dt 0.01; "
-                       f"{creep_config('fast').horizon} under --preset fast)")
+                       help=f"{config_field(Creep, 'horizon').metadata['help']} (default "
+                       f"{HORIZON_TAU:g} tau: {Creep.horizon} steps of dt 0.01; "
+                       f"{fast.horizon} under --preset fast)")
         g.add_argument("--check-every", type=int, default=None,
-                       help="steps between fracture checks (default every "
-                       f"{CHECK_TAU:g} tau at most: {Creep.check_every} steps of dt 0.01; "
-                       f"{creep_config('fast').check_every} under --preset fast)")
+                       help=f"{config_field(Creep, 'check_every').metadata['help']} "
+                       f"(default every {CHECK_TAU:g} tau at most: {Creep.check_every} "
+                       f"steps of dt 0.01; {fast.check_every} under --preset fast)")
         _preset_option(g, "loading")
         g.add_argument("--batch-size", type=int, default=DEFAULT_BATCH,
                        help="realisations run together: the realisations of every P and "

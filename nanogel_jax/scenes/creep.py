@@ -33,17 +33,16 @@ if TYPE_CHECKING:  # the configuration is read by the command line before JAX is
 
 @dataclasses.dataclass(frozen=True)
 class Creep:
-    """Static configuration of the constant-stress scene.
+    """Static configuration of the constant-stress scene (:func:`creep_config` gives it
+    for an integrator preset). Every field's ``metadata["help"]`` is the help line of
+    its option (``--horizon``, ``--check-every``)."""
 
-    Attributes:
-        horizon: steps under load.
-        check_every: steps between fracture checks (the resolution of fracture times).
-        chunk_checks: checks per compiled call (progress granularity).
-    """
-
-    horizon: int = 10_000
-    check_every: int = 250
-    chunk_checks: int = 8
+    horizon: int = dataclasses.field(default=10_000, metadata={
+        "help": "steps under load per realisation"})
+    check_every: int = dataclasses.field(default=250, metadata={
+        "help": "steps between fracture checks (the resolution of fracture times)"})
+    chunk_checks: int = dataclasses.field(default=8, metadata={
+        "help": "checks per compiled call (progress granularity)"})
 
     def __post_init__(self):
         for name in ("horizon", "check_every", "chunk_checks"):

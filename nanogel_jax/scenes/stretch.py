@@ -55,18 +55,19 @@ RECORDED = ("strain", "stress", "drag_stress", "n_total", "n_stable", "n_labile"
 class Stretch:
     """Static configuration of a constant-velocity stretch (plain Python numbers).
 
-    Attributes:
-        max_strain: the pull ends here if not every member has fractured before.
-        record_strain: nominal strain between records (sets ``record_every``).
-        chunk_records: records per compiled call (progress and early-stop granularity).
-        confirm_strain: strain over which a member must stay disconnected before its
-            fracture counts (and before the batch may stop).
+    Every field's ``metadata["help"]`` is the help line of its option (``--max-strain``,
+    ...; ``chunk_records`` is ``--frame-every`` of ``nanogel stretch``).
     """
 
-    max_strain: float = 0.6
-    record_strain: float = 0.002
-    chunk_records: int = 5
-    confirm_strain: float = 0.01
+    max_strain: float = dataclasses.field(default=0.6, metadata={
+        "help": "end of the pull if not all have fractured"})
+    record_strain: float = dataclasses.field(default=0.002, metadata={
+        "help": "strain between records"})
+    chunk_records: int = dataclasses.field(default=5, metadata={
+        "help": "records per compiled call (progress and early-stop granularity)"})
+    confirm_strain: float = dataclasses.field(default=0.01, metadata={
+        "help": "strain over which a sample must stay disconnected for its fracture to "
+                "count (and before the batch may stop)"})
 
     def __post_init__(self):
         """Refuse values that cannot give a fracture strain: non-finite or not > 0, no

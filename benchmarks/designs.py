@@ -124,17 +124,24 @@ def run(design: str, work: Path, resume: bool) -> dict:
     command, argv = DESIGNS[design]
     folder = work / design
     wall_file = folder / "wall.json"
-    before = json.loads(wall_file.read_text())["wall_s"] if resume and wall_file.exists() else 0
+    earlier = json.loads(wall_file.read_text()) if resume and wall_file.exists() else {}
+    before = earlier.get("wall_s", 0)
     t0 = time.perf_counter()
     status = main([command, *argv, "--out", str(folder), *(["--resume"] if resume else
                                                             ["--overwrite"])])
-    wall = before + time.perf_counter() - t0
-    wall_file.write_text(json.dumps({"wall_s": wall}))
+    session = time.perf_counter() - t0
+    wall = before + session
+    # the load of the longest session (a resumed, finished design adds seconds only)
+    load = list(os.getloadavg())
+    if earlier.get("longest_session_s", 0) > session:
+        session, load = earlier["longest_session_s"], earlier["load_average"]
+    wall_file.write_text(json.dumps({"wall_s": wall, "longest_session_s": session,
+                                     "load_average": load}))
     if status:
         raise SystemExit(status)
     result = json.loads((folder / "result.json").read_text())
     row = {"design": design, "command": " ".join(["nanogel", command, *argv]),
-           "wall_s": wall, "wall_min": wall / 60, "load_average": os.getloadavg(),
+           "wall_s": wall, "wall_min": wall / 60, "load_average": load,
            "sample_steps": _sample_steps(command, folder, result)}
     if command == "weibull":
         row["p_break"] = {P: e["p_break"] for P, e in result["per_P"].items()}

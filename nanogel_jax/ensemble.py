@@ -45,7 +45,7 @@ import numpy as np
 
 from . import cache, distributed, io, simulate
 from . import observables as observables_lib
-from .model import Model, init_state, stack_states
+from .model import REFRESH_GROUP, Model, init_state, stack_states
 from .params import Params, validate
 from .scenes.prepare import prepare
 
@@ -122,15 +122,18 @@ def estimate_memory(model: Model, params: Params, n_steps: int, record_every: in
                     observables: tuple[str, ...] = (), stop: str | None = None,
                     sweep: tuple[str, ...] = (), dtype=None) -> MemoryEstimate:
     """Bytes per realisation and fixed bytes of the loading phase (see the module
-    docstring): two compilations of one recording block, for 1 and 2 members, plus the
-    records of all ``n_steps // record_every`` blocks. Kept per model value and arguments
-    (``cache``)."""
+    docstring): two compilations of one recording block, for G and 2G members, plus the
+    records of all ``n_steps // record_every`` blocks. G is the batch refresh's group
+    (``model.REFRESH_GROUP``): its gathered branch grows with the batch up to G members
+    and is fixed beyond, so from G on the bytes are linear in the batch (below G the
+    estimate is an upper bound). Kept per model value and arguments (``cache``)."""
     one = init_state(model, 0, dtype)
     dtype = one.positions.dtype
+    G = REFRESH_GROUP
 
     def estimate():
         sizes = []
-        for b in (1, 2):
+        for b in (G, 2 * G):
             p = batched_params(params, {k: np.full(b, getattr(params, k)) for k in sweep}, dtype)
             sizes.append(_program_bytes(model, stack_states([one] * b), p, record_every,
                                         record_every, tuple(observables), stop))
@@ -138,8 +141,9 @@ def estimate_memory(model: Model, params: Params, n_steps: int, record_every: in
         shapes = jax.eval_shape(lambda s: {n: f(model, s, params) for n, f in obs.items()}, one)
         record = sum(math.prod(x.shape) * x.dtype.itemsize
                      for x in jax.tree_util.tree_leaves(shapes))
-        per = sizes[1] - sizes[0]
-        return MemoryEstimate(per + record * (n_steps // record_every - 1), sizes[0] - per)
+        per = -(-(sizes[1] - sizes[0]) // G)  # rounded up
+        return MemoryEstimate(per + record * (n_steps // record_every - 1),
+                              sizes[0] - G * per)
 
     key = (n_steps, record_every, tuple(observables), stop, tuple(sweep), str(dtype))
     return cache.cached(model, "ensemble.memory", key, estimate)

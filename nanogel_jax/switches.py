@@ -67,4 +67,10 @@ MODEL: dict[str, Switch] = {
 }
 
 SAMPLE_DEFAULTS = {name: s.default for name, s in SAMPLE.items()}
+
+
+def option_field(default: Any, help: str) -> Any:
+    """A field of a scene configuration (``Stretch``, ``Creep``) with the help line of
+    its option as ``metadata["help"]``: the default and the help have one home."""
+    return dataclasses.field(default=default, metadata={"help": help})
 MODEL_DEFAULTS = {name: s.default for name, s in MODEL.items()}

@@ -60,6 +60,7 @@ def test_labile_fraction_of_pairs_is_one_minus_P():
             1 - P, abs=4 * np.sqrt(P * (1 - P) / (occ & ~conn).sum()))
 
 
+@pytest.mark.slow  # 30-35 s on 2 cores
 def test_all_stable_sample_never_gains_a_bond():
     """Under chemistry="pair" a P = 1 sample pulled slowly only loses bonds: N_total never
     rises and N_labile stays 0. Under "any" the same pull forms labile bonds (and the

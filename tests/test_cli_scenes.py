@@ -172,6 +172,7 @@ def test_a_killed_stretch_resumes_from_its_last_chunk_with_the_same_numbers(tmp_
         assert (f.positions == g.positions).all()
 
 
+@pytest.mark.slow  # 20-25 s on 2 cores
 def test_stretch_of_two_P_in_one_batch_gives_the_numbers_of_a_batch_per_P(tmp_path):
     """The P values of a stretch share one batch; pulled one P per batch
     (--batch-size = --seeds) every realisation's numbers are the same, bit for bit."""
@@ -281,6 +282,7 @@ def test_one_shot_commands_rerun_with_overwrite(tmp_path, capsys, argv):
     assert (out / io.RESULT).exists()
 
 
+@pytest.mark.slow  # 15-20 s on 2 cores
 def test_a_slow_pull_is_not_drag_dominated(tmp_path):
     """The drag warning of a fast pull (test above: V = 0.3 d/tau_bond) is absent from a
     pull 25 times slower, whose drag at the peak is a small share of the peak stress."""

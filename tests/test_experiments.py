@@ -39,6 +39,7 @@ def test_bond_units_convert_the_stated_speed():
     assert len(names) == len(set(names))
 
 
+@pytest.mark.slow  # 25-30 s on 2 cores
 def test_interrupted_pull_resumes_bit_identical(tmp_path, monkeypatch):
     whole = run_pull(TINY, tmp_path / "whole")
     stretch = pull.run_stretch

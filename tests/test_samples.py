@@ -20,6 +20,7 @@ def _result(folder):
     return json.loads((folder / io.RESULT).read_text())
 
 
+@pytest.mark.slow  # 20-25 s on 2 cores
 def test_a_stretch_from_a_prepared_file_repeats_the_stretch_that_prepares(tmp_path, capsys):
     state_file = tmp_path / "prepared.npz"
     assert main(["prepare", *SAMPLE, "--P", "0.8", "--seeds", "2", "--out",

@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..switches import option_field
+
 if TYPE_CHECKING:  # the configuration is read by the command line before JAX is needed
     from ..model import Model
     from ..params import Params
@@ -37,12 +39,10 @@ class Creep:
     for an integrator preset). Every field's ``metadata["help"]`` is the help line of
     its option (``--horizon``, ``--check-every``)."""
 
-    horizon: int = dataclasses.field(default=10_000, metadata={
-        "help": "steps under load per realisation"})
-    check_every: int = dataclasses.field(default=250, metadata={
-        "help": "steps between fracture checks (the resolution of fracture times)"})
-    chunk_checks: int = dataclasses.field(default=8, metadata={
-        "help": "checks per compiled call (progress granularity)"})
+    horizon: int = option_field(10_000, "steps under load per realisation")
+    check_every: int = option_field(
+        250, "steps between fracture checks (the resolution of fracture times)")
+    chunk_checks: int = option_field(8, "checks per compiled call (progress granularity)")
 
     def __post_init__(self):
         for name in ("horizon", "check_every", "chunk_checks"):

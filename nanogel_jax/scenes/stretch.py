@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..analysis import statistics
+from ..switches import option_field
 from ..units import stress_from_model
 
 if TYPE_CHECKING:  # the configuration is read by the command line before jax-md is needed
@@ -59,15 +60,13 @@ class Stretch:
     ...; ``chunk_records`` is ``--frame-every`` of ``nanogel stretch``).
     """
 
-    max_strain: float = dataclasses.field(default=0.6, metadata={
-        "help": "end of the pull if not all have fractured"})
-    record_strain: float = dataclasses.field(default=0.002, metadata={
-        "help": "strain between records"})
-    chunk_records: int = dataclasses.field(default=5, metadata={
-        "help": "records per compiled call (progress and early-stop granularity)"})
-    confirm_strain: float = dataclasses.field(default=0.01, metadata={
-        "help": "strain over which a sample must stay disconnected for its fracture to "
-                "count (and before the batch may stop)"})
+    max_strain: float = option_field(0.6, "end of the pull if not all have fractured")
+    record_strain: float = option_field(0.002, "strain between records")
+    chunk_records: int = option_field(
+        5, "records per compiled call (progress and early-stop granularity)")
+    confirm_strain: float = option_field(
+        0.01, "strain over which a sample must stay disconnected for its fracture to count "
+        "(and before the batch may stop)")
 
     def __post_init__(self):
         """Refuse values that cannot give a fracture strain: non-finite or not > 0, no

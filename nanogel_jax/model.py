@@ -12,7 +12,8 @@ One step of length :math:`\Delta t` (``make_step``):
 
 1. refresh the candidate pairs once a node has moved more than skin/2 since the last
    refresh (the Verlet criterion, checked every ``refresh_every`` steps;
-   ``candidates.refresh_if_moved``);
+   ``candidates.refresh_if_moved``; a batch refreshes only its members that moved,
+   before the ``vmap`` of the rest of the step: :func:`make_batch_refresh`);
 2. Bell kinetics on the positions at the start of the step, with draws
    ``uniform(fold_in(key, step))`` (``kinetics.kinetics_step``);
 3. integrate the overdamped motion :math:`\dot x_i = \mu (F_i + F_i^{ext})` with the
@@ -399,16 +400,16 @@ REFRESH_GROUP = 4
 
 
 def make_batch_refresh(model: Model, params_axes, group: int = REFRESH_GROUP):
-    """Build ``refresh(states, params, refresh_now) -> states``: step 1 of
+    """Build ``refresh(states, params, refresh_now) -> (states, error_bits)``: step 1 of
     :func:`make_step` for a batch, run before the batch's ``vmap`` of the rest of the
-    step (``make_step(..., refresh=False)``).
+    step (``make_step(..., refresh=False)``, which takes the error bits as its
+    ``refresh_error``).
 
     Only the members that have moved more than skin/2 since their last refresh (and are
-    not frozen) are refreshed, ``group`` at a time (``candidates.refresh_members``),
-    each as :func:`make_step` would refresh it alone. Returns the states and the error
-    bits of the refresh per member, which the step takes as its ``refresh_error``.
-    ``params_axes``: ``0`` for the fields
-    of ``params`` given per member, ``None`` for the shared ones (as ``vmap``'s
+    not frozen) are refreshed, each as :func:`make_step` would refresh it alone: up to
+    ``group`` of them gathered into a batch of their own, the whole batch where more are
+    due (``candidates.refresh_members``). ``params_axes``: ``0`` for the fields of
+    ``params`` given per member, ``None`` for the shared ones (as ``vmap``'s
     ``in_axes``).
     """
 

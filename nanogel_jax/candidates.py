@@ -294,7 +294,8 @@ def refresh_members(bonds: BondTable, neighbours, refreshed_at, positions, due, 
       members deform at their own pace, a constant-stress sweep, one or two move on a
       given step);
     * more: the whole batch is refreshed and the due members take their new tables (a
-      stretch, whose members move together).
+      stretch, whose members move together). A batch of at most ``group`` members has
+      only this branch and the first.
 
     Each member refreshes at the steps it would alone, with the same numbers.
 
@@ -331,8 +332,11 @@ def refresh_members(bonds: BondTable, neighbours, refreshed_at, positions, due, 
         return (*new, jnp.where(due, e, 0).astype(jnp.int32))
 
     n_due = jnp.sum(due.astype(jnp.int32))
+    tables = (bonds, neighbours, refreshed_at)
+    if B <= K:  # a batch no larger than a group: gathering it would copy it whole
+        return jax.lax.cond(n_due > 0, every, nothing, tables)
     branch = (n_due > 0).astype(jnp.int32) + (n_due > K).astype(jnp.int32)
-    return jax.lax.switch(branch, (nothing, some, every), (bonds, neighbours, refreshed_at))
+    return jax.lax.switch(branch, (nothing, some, every), tables)
 
 
 def remove_unit_pair(bonds: BondTable, unit_a, unit_b) -> BondTable:

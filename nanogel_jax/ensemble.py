@@ -122,14 +122,14 @@ def estimate_memory(model: Model, params: Params, n_steps: int, record_every: in
                     observables: tuple[str, ...] = (), stop: str | None = None,
                     sweep: tuple[str, ...] = (), dtype=None) -> MemoryEstimate:
     """Bytes per realisation and fixed bytes of the loading phase (see the module
-    docstring): two compilations of one recording block, for G and 2G members, plus the
-    records of all ``n_steps // record_every`` blocks. G is the batch refresh's group
-    (``model.REFRESH_GROUP``): its gathered branch grows with the batch up to G members
-    and is fixed beyond, so from G on the bytes are linear in the batch (below G the
-    estimate is an upper bound). Kept per model value and arguments (``cache``)."""
+    docstring): two compilations of one recording block, for G + 1 and 2 (G + 1) members,
+    plus the records of all ``n_steps // record_every`` blocks. G is the batch refresh's
+    group (``model.REFRESH_GROUP``): a batch larger than G has a gathered branch of G
+    members, so from G + 1 on the bytes are linear in the batch (below, the estimate is
+    an upper bound). Kept per model value and arguments (``cache``)."""
     one = init_state(model, 0, dtype)
     dtype = one.positions.dtype
-    G = REFRESH_GROUP
+    G = REFRESH_GROUP + 1
 
     def estimate():
         sizes = []

@@ -122,8 +122,8 @@ def profile(B=32, n=50):
                                   params.r_cut + model.skin)
 
     parts = {"forces (one evaluation)": (forces, forces), "kinetics": (kin, kin),
-             "step (trigger checked, no refresh)": (lambda s: step(s, params, True),
-                                                    lambda s: step_b(s, params, True)),
+             "step (trigger checked, no refresh)": (lambda s: step(s, params, True)[0],
+                                                    lambda s: step_b(s, params, True)[0]),
              "candidate refresh (forced)": (refresh, refresh)}
     out = {}
     for name, (f, f_b) in parts.items():

@@ -39,12 +39,11 @@ def analyse(n_steps: int, checkpoint_every):
     import jax
 
     import nanogel_jax as ng
-    from nanogel_jax.gradients import estimators
     from nanogel_jax.gradients.rollout import rollout
 
     model = ng.make_model(5, 10, kinetics=False)
     state = ng.init_state(model, 0)
-    step = estimators.deterministic_step(model)
+    step = ng.make_step(model)  # no kinetics: the deterministic dynamics
 
     def loss(theta, st, params):
         p = params.replace(**theta)
@@ -63,7 +62,7 @@ def analyse(n_steps: int, checkpoint_every):
 
 
 def main() -> None:
-    from nanogel_jax.gradients.rollout import auto_checkpoint_every
+    from nanogel_jax.driver import auto_checkpoint_every
 
     rows = []
     for n in (1_000, 10_000, 100_000):

@@ -83,7 +83,7 @@ def scan_time(model, state, params, body_model=None, every=1, n=500, reps=5):
     ``every`` steps; 1 is the model default)."""
     step = make_step(body_model or model)
     f = jax.jit(lambda s: jax.lax.scan(
-        lambda c, _: (step(c, params, c.step % every == 0), None), s, None, length=n)[0])
+        lambda c, _: (step(c, params, c.step % every == 0)[0], None), s, None, length=n)[0])
     return best_of(lambda: jax.block_until_ready(f(state)), reps, time.process_time) / n
 
 

@@ -28,7 +28,7 @@ _EXPORTS = {
     "Params": "params", "validate": "params",
     "draw_sample": "plotting",
     "prepare": "scenes.prepare",
-    "CapacityError": "errors", "NonFiniteError": "errors",
+    "CapacityError": "errors", "NonFiniteError": "errors", "NonFiniteWarning": "errors",
     "Trajectory": "simulate", "run": "simulate",
     "BondTable": "state", "NetworkState": "state", "bond_counts": "state",
     "describe_error": "state",

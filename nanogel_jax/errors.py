@@ -11,6 +11,11 @@ class CutOffWarning(UserWarning):
     lists (its topology's cut-off plus the skin): the pairs in between never form."""
 
 
+class NonFiniteWarning(UserWarning):
+    """A realisation of a run with ``throw=False`` went non-finite and froze at its last
+    good step; the others went on."""
+
+
 class CapacityError(RuntimeError):
     """A capacity kept overflowing where growing it cannot help; the message names the
     likely cause."""

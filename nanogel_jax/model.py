@@ -15,14 +15,15 @@ One step of length :math:`\Delta t` (``make_step``):
    ``candidates.refresh_if_moved``; a batch refreshes only its members that moved,
    before the ``vmap`` of the rest of the step: :func:`make_batch_refresh`);
 2. Bell kinetics on the positions at the start of the step, with draws
-   ``uniform(fold_in(key, step))`` (``kinetics.kinetics_step``);
+   ``uniform(fold_in(key, step))`` (``kinetics.kinetics_step``), or another kinetics
+   strategy of :mod:`nanogel_jax.bond_updates` (replayed, relaxed or scored events);
 3. integrate the overdamped motion :math:`\dot x_i = \mu (F_i + F_i^{ext})` with the
    bonds of step 2 held fixed (RK4 by default);
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
-5. check for non-finite positions; once an error bit is set the state freezes and
-   ``error_step`` keeps the step where it happened (a state whose stop condition has
-   held, ``stopped``, freezes too).
+5. check for non-finite positions; a step that sets an error bit commits nothing but
+   the bit: the state freezes at its last good step and ``error_step`` keeps the step
+   that failed (a state whose stop condition has held, ``stopped``, freezes too).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import cache, candidates, draws, integrators, kinetics, memory, potentials
+from . import bond_updates, cache, candidates, draws, integrators, kinetics, memory, potentials
 from . import chemistry as chemistry_lib
 from .lattice import UNIT_DIAMETER, Topology, build_topology, initial_bonds
 from .params import Params
@@ -326,29 +327,30 @@ def member(states: NetworkState, b: int) -> NetworkState:
     return jax.tree_util.tree_map(lambda x: np.asarray(x[b]), states)
 
 
-def refreshes(model: Model, replay: bool = False) -> bool:
-    """Whether the step refreshes the candidate pairs (formation needs them)."""
-    return (model.kinetics or replay) and model.reform
+def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | None = None,
+              refresh: bool = True, positions_gradient: bool = True):
+    """Build ``step(state, params, refresh_now[, x]) -> (state, log_prob)`` for one
+    realisation.
 
-
-def make_step(model: Model, replay: bool = False, batch_axis: str | None = None,
-              refresh: bool = True):
-    """Build ``step(state, params, refresh_now[, weight]) -> state`` for one realisation.
+    ``bond_update`` is the kinetics strategy of step 2 (:mod:`nanogel_jax.bond_updates`):
+    ``"stochastic"`` (drawn Bell kinetics, as ``ng.run``), ``"replay"`` (the recorded
+    connected weights ``x`` of this step, no draws), ``"relaxed"`` (mean-field
+    weights) or ``"score"`` (the stochastic events and their log-probability;
+    ``positions_gradient`` as there). ``log_prob`` is the log-probability of the events
+    the step drew (0 but for ``"score"``, and for a frozen state).
 
     ``refresh_now`` is a scalar bool shared by the whole batch (so ``lax.cond`` stays a
-    real branch under ``vmap``). With ``replay=True`` the kinetics is replaced by the
-    recorded connected weights ``weight`` of this step (no random draws). ``batch_axis``
-    names the ``vmap`` axis the step will run under (``None`` for one realisation), so
-    that branches on rare events are taken for the batch as a whole. ``refresh=False``
-    leaves step 1 out, for a batch whose refresh runs before the step
-    (:func:`make_batch_refresh`, whose error bits the step takes as ``refresh_error``).
+    real branch under ``vmap``). ``batch_axis`` names the ``vmap`` axis the step will
+    run under (``None`` for one realisation), so that branches on rare events are taken
+    for the batch as a whole. ``refresh=False`` leaves step 1 out, for a batch whose
+    refresh runs before the step (:func:`make_batch_refresh`, whose error bits the step
+    takes as ``refresh_error``).
     """
     integrator = integrators.get(model.integrator)
-    refreshing = refreshes(model, replay) and refresh
-    inter_valence = model.topology.inter_valence
+    update = bond_updates.make_bond_update(model, bond_update, batch_axis, positions_gradient)
+    refreshing = bond_updates.refreshes(model, bond_update) and refresh
 
-    def step(state: NetworkState, params: Params, refresh_now, weight=None,
-             refresh_error=None):
+    def step(state: NetworkState, params: Params, refresh_now, x=None, refresh_error=None):
         # A stopped or failed realisation keeps its state (it "freezes").
         frozen = (state.error != 0) | state.stopped
         bonds, neighbours, refreshed_at = state.bonds, state.neighbours, state.refreshed_at
@@ -359,18 +361,8 @@ def make_step(model: Model, replay: bool = False, batch_axis: str | None = None,
                 params.r_cut + model.skin, model.skin, refresh_now, batch_axis, frozen,
                 model.new_pair_labile(state.key, params, state.positions.dtype))
         geometry = potentials.slot_components(state.positions, bonds)  # shared with k1
-        if replay:
-            bonds = bonds.replace(weight=weight.astype(bonds.weight.dtype),
-                                  bonded=bonds.bonded | (weight > 0.5))
-        elif model.kinetics:
-            r = geometry[2]
-            u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)
-            bonds, kerr = kinetics.kinetics_step(
-                bonds, r, u, params, inter_valence=inter_valence, scheme=model.scheme,
-                reform_law=model.reform_law, reform=model.reform, batch_axis=batch_axis,
-                priority=kinetics.formation_priority(state.key, state.step, r.shape[0]),
-            )
-            err = err | kerr
+        bonds, kerr, log_prob = update(state, bonds, geometry[2], params, x)
+        err = err | kerr
         t = state.step.astype(state.positions.dtype) * params.dt
         args = (bonds, params)
         k1 = model.vector_field(t, state.positions, args, geometry)
@@ -378,19 +370,22 @@ def make_step(model: Model, replay: bool = False, batch_axis: str | None = None,
         positions = model.clamp(positions, state.reference, state.step + 1, params)
         err = err | jnp.where(jnp.all(jnp.isfinite(positions)), 0, NONFINITE_POSITIONS)
 
-        # Only the leaves a step changes are selected (the refresh froze its own).
+        # Only the leaves a step changes are selected (the refresh froze its own). A step
+        # that sets an error bit commits only the bit: the state stays at its last good
+        # step, and error_step is the step that failed.
+        held = frozen | (err != 0)
+
         def keep(old, nw):
-            return jnp.where(frozen, old, nw)
+            return jnp.where(held, old, nw)
 
         bonds = bonds.replace(weight=keep(state.bonds.weight, bonds.weight),
                               bonded=keep(state.bonds.bonded, bonds.bonded))
         return state.replace(
             positions=keep(state.positions, positions), bonds=bonds, neighbours=neighbours,
             refreshed_at=refreshed_at, step=keep(state.step, state.step + 1),
-            error=keep(state.error, err.astype(jnp.int32)),
-            error_step=keep(state.error_step, jnp.where(err != 0, state.step,
-                                                        state.error_step)),
-        )
+            error=jnp.where(frozen, state.error, err.astype(jnp.int32)),
+            error_step=jnp.where(frozen | (err == 0), state.error_step, state.step),
+        ), jnp.where(held, 0, log_prob).astype(state.positions.dtype)
 
     return step
 

@@ -1,4 +1,4 @@
-r"""The one ``lax.scan`` driver: chunks, recorders every k steps, errors and overflow.
+r"""The run driver: chunks, recorders every k steps, errors and overflow.
 
 :func:`run` advances one realisation, or a batch of them (states stacked along a
 leading axis, ``vmap`` inside the compiled call), by ``n_steps`` steps. It records the
@@ -32,10 +32,18 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import cache, memory, stability
 from . import observables as observables_lib
+from .bond_updates import refreshes
 from .capacity import capacities, grow
 from .distributed import BATCH_MESH_AXIS
-from .errors import CapacityError, CapacityWarning, CutOffWarning, NonFiniteError
-from .model import Model, make_batch_refresh, make_step, refreshes
+from .driver import scan_blocks
+from .errors import (
+    CapacityError,
+    CapacityWarning,
+    CutOffWarning,
+    NonFiniteError,
+    NonFiniteWarning,
+)
+from .model import Model, make_batch_refresh, make_step
 from .params import Params, validate
 from .state import (
     OVERFLOW_BITS,
@@ -102,8 +110,9 @@ def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, 
                     params_axes, stop, mesh):
     # A batch refreshes only its members that moved, before the vmap of the rest of the
     # step (model.make_batch_refresh); one realisation refreshes inside its step.
-    batch_refresh = batched and refreshes(model, replay)
-    step = make_step(model, replay=replay, batch_axis=BATCH_AXIS if batched else None,
+    bond_update = "replay" if replay else "stochastic"
+    batch_refresh = batched and refreshes(model, bond_update)
+    step = make_step(model, bond_update, batch_axis=BATCH_AXIS if batched else None,
                      refresh=not batch_refresh)
     obs = observables_lib.get(names)
     stop_fn = observables_lib.get((stop,))[stop] if stop else None
@@ -112,7 +121,7 @@ def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, 
     def observe_one(st, params):
         return {n: f(model, st, params) for n, f in obs.items()}
 
-    def check_and_observe(st, params):
+    def check_one(st, params):
         """The stop check of one realisation after a block of steps, and its records."""
         if stop_fn is not None:
             hit = stop_fn(model, st, params) & ~st.stopped
@@ -120,58 +129,40 @@ def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, 
                             stop_step=jnp.where(hit, st.step, st.stop_step))
         return st, observe_one(st, params)
 
-    def block(st, params, g, w):
-        """``record_every`` steps of one realisation, then its stop check and records."""
-
-        def one(st, xs):
-            gi, wi = xs
-            st = step(st, params, gi % model.refresh_every == 0, wi)
-            return st, (st.bonds.connected() if record_events else None)
-
-        st, ev = jax.lax.scan(one, st, (g, w))
-        return (*check_and_observe(st, params), ev)
-
-    observe = observe_one
+    advance_one, observe, check_and_observe = step, observe_one, check_one
     if batched:
         observe = jax.vmap(observe_one, in_axes=(0, params_axes))
-        w_axis = 0 if replay else None
+        check_and_observe = jax.vmap(check_one, in_axes=(0, params_axes))
+        member_step = jax.vmap(step, in_axes=(0, params_axes, None, 0 if replay else None)
+                               + ((0,) if batch_refresh else ()), axis_name=BATCH_AXIS)
+        advance_one = member_step
         if batch_refresh:
-            block = _batch_block(model, step, make_batch_refresh(model, params_axes),
-                                 jax.vmap(check_and_observe, in_axes=(0, params_axes)),
-                                 params_axes, w_axis, record_events)
-        else:
-            block = jax.vmap(block, in_axes=(0, params_axes, None, w_axis),
-                             axis_name=BATCH_AXIS)
+            refresh = make_batch_refresh(model, params_axes)
+
+            def advance_one(st, params, now, w):
+                st, err = refresh(st, params, now)
+                return member_step(st, params, now, w, err)
 
     def chunk(state, params, start, events):
         _TRACES[id(model)] += 1
 
-        def record(st, xs):
+        def advance(st, xs):
             g, w = xs
-            if stop_fn is None:
-                return _pack(block(st, params, g, w))
+            st, _ = advance_one(st, params, g % model.refresh_every == 0, w)
+            return st, (st.bonds.connected() if record_events else None)
 
-            def skip(st):  # every member has stopped: no more steps in this chunk
-                ev = None
-                if record_events:
-                    ev = jnp.zeros(st.bonds.weight.shape[:-1] + (record_every,)
-                                   + st.bonds.weight.shape[-1:], bool)
-                return st, observe(st, params), ev
-
-            return _pack(jax.lax.cond(jnp.all(st.stopped), skip,
-                                      lambda st: block(st, params, g, w), st))
-
-        g = (start + jnp.arange(n_steps, dtype=jnp.int32)).reshape(n_records, record_every)
-        w = None
-        if events is not None:  # (..., n_steps, C) -> (n_records, ..., record_every, C)
-            w = events.reshape(events.shape[:-2] + (n_records, record_every, events.shape[-1]))
-            w = jnp.moveaxis(w, -3, 0)
-        state, (recs, ev) = jax.lax.scan(record, state, (g, w))
+        skip = None
+        if stop_fn is not None:  # every member has stopped: no more steps in this chunk
+            skip = (lambda st: jnp.all(st.stopped), lambda st: (st, observe(st, params)))
+        g = start + jnp.arange(n_steps, dtype=jnp.int32)
+        # the recorded weights (..., n_steps, C) are scanned over their steps
+        w = None if events is None else jnp.moveaxis(events, -2, 0)
+        state, recs, ev = scan_blocks(advance, lambda st: check_and_observe(st, params),
+                                      state, (g, w), n_records, record_every, skip=skip)
         if batched:  # records (n_records, B, ...) -> (B, n_records, ...)
             recs = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, 1), recs)
-        if ev is not None:  # (n_records, ..., record_every, C) -> (..., n_steps, C)
-            ev = jnp.moveaxis(ev, 0, -3)
-            ev = ev.reshape(ev.shape[:-3] + (n_steps, ev.shape[-1]))
+        if ev is not None:  # (n_steps, ..., C) -> (..., n_steps, C)
+            ev = jnp.moveaxis(ev, 0, -2)
         return state, recs, ev
 
     if mesh is not None:
@@ -185,37 +176,6 @@ def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, 
                                                           rows if replay else None),
                               out_specs=rows, check_vma=False)
     return jax.jit(chunk)
-
-
-def _batch_block(model, step, batch_refresh, check_and_observe, params_axes, w_axis,
-                 record_events):
-    """``record_every`` steps of a batch: each the refresh of the members that moved,
-    then the ``vmap`` of the rest of the step; then the stop checks and records. The
-    same shapes in and out as the ``vmap`` of one realisation's block."""
-    member_step = jax.vmap(step, in_axes=(0, params_axes, None, w_axis, 0),
-                           axis_name=BATCH_AXIS)
-
-    def block(states, params, g, w):
-        def one(st, xs):
-            gi, wi = xs
-            now = gi % model.refresh_every == 0
-            st, err = batch_refresh(st, params, now)
-            st = member_step(st, params, now, wi, err)
-            return st, (st.bonds.connected() if record_events else None)
-
-        # the recorded weights come per member, (B, record_every, C): scan over steps
-        ws = None if w is None else jnp.moveaxis(w, 1, 0)
-        states, ev = jax.lax.scan(one, states, (g, ws))
-        if ev is not None:
-            ev = jnp.moveaxis(ev, 0, 1)  # (record_every, B, C) -> (B, record_every, C)
-        return (*check_and_observe(states, params), ev)
-
-    return block
-
-
-def _pack(out):
-    st, recs, ev = out
-    return st, (recs, ev)
 
 
 def _diverging_dt(model: Model, params: Params) -> str | None:
@@ -283,6 +243,7 @@ def run(
     progress: bool | Any = False,
     stop: str | None = None,
     max_grow: int = 6,
+    throw: bool = True,
 ) -> tuple[NetworkState, Trajectory]:
     """Advance ``state`` by ``n_steps`` steps of ``model`` with ``params``.
 
@@ -303,6 +264,12 @@ def run(
             stopped skips its remaining steps, and the run returns early when all have
             stopped (the records then end there).
         max_grow: how many capacity growths to allow before giving up.
+        throw: raise :class:`NonFiniteError` at the end of the chunk in which a
+            realisation's positions or rates went non-finite (default). ``False``: that
+            realisation freezes at its last good step and the others go on; its result
+            code is ``state.error`` (bits, ``describe_error``) with ``state.error_step``
+            the step that failed, and a :class:`NonFiniteWarning` says so. A run whose
+            members have all failed (or stopped) returns early.
 
     Returns:
         ``(state, trajectory)``.
@@ -348,6 +315,10 @@ def run(
     events_all: list[np.ndarray] = []
     done, grows = 0, 0
     start0 = int(np.max(np.asarray(state.step)))
+    # members frozen by an error (with throw, a state that comes in failed raises too)
+    failed = np.zeros(np.size(state.step), bool)
+    if not throw:
+        failed = np.asarray(state.error).reshape(-1) != 0
     while done < n_steps:
         n = min(chunk_steps, n_steps - done)
         fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes, stop,
@@ -380,12 +351,19 @@ def run(
                           stacklevel=2)
             grows += 1
             continue
-        if codes:
-            where = np.argwhere(error.reshape(-1) != 0)[0, 0]
+        fresh = (error.reshape(-1) != 0) & ~failed
+        for where in np.flatnonzero(fresh):
             step_at = int(np.asarray(new.error_step).reshape(-1)[where])
             member = f" in realisation {where} of the batch" if batched else ""
-            raise NonFiniteError(f"{describe_error(int(codes))} at step {step_at}{member} "
-                                 f"(dt = {params.dt}); reduce dt or check the parameters")
+            message = (f"{describe_error(int(error.reshape(-1)[where]))} at step "
+                       f"{step_at}{member} (dt = {params.dt}); reduce dt or check the "
+                       "parameters")
+            if throw:
+                raise NonFiniteError(message)
+            warnings.warn(f"{message}; it froze at its last good step (state.error, "
+                          "state.error_step) and the others went on", NonFiniteWarning,
+                          stacklevel=2)
+        failed |= fresh
         state = new
         recs_all.append(jax.tree_util.tree_map(np.asarray, recs))
         if record_events:
@@ -393,7 +371,8 @@ def run(
         done += n
         if bar is not None:
             bar.update(n)
-        if stop is not None and bool(np.all(np.asarray(state.stopped))):
+        over = np.asarray(state.stopped).reshape(-1) | failed
+        if (stop is not None or failed.any()) and bool(np.all(over)):
             if bar is not None:  # the steps every member skips count as done
                 bar.update(n_steps - done)
             break

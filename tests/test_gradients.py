@@ -9,7 +9,8 @@ import pytest
 import nanogel_jax as ng
 from nanogel_jax import capacity, kinetics
 from nanogel_jax import observables as obs_lib
-from nanogel_jax.gradients import ensemble_sensitivities, estimators, value_and_grad
+from nanogel_jax.bond_updates import relaxed_weights
+from nanogel_jax.gradients import ensemble_sensitivities, value_and_grad
 from nanogel_jax.state import NEIGHBOUR_OVERFLOW
 
 MECHANICAL = ("kappa", "kappa_inter", "mobility")
@@ -101,8 +102,8 @@ def _one_bond(kT, U0, r, n, reform):
         p = ng.Params(kT=kT, U0_labile=U0)
 
         def step(w, _):
-            return estimators.relaxed_weights(bonds.replace(weight=w), r, p, "exact",
-                                              "published", reform), None
+            return relaxed_weights(bonds.replace(weight=w), r, p, "exact",
+                                   "published", reform), None
 
         w, _ = jax.lax.scan(step, bonds.weight, None, length=n)
         return w[0]

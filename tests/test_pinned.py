@@ -65,6 +65,20 @@ def numbers() -> dict:
             record_every=40, observables=("stress",), estimator=estimator)
         out["gradient"][estimator] = {"value": float(value),
                                       **{k: float(v) for k, v in grads.items()}}
+
+    from nanogel_jax.gradients import ensemble_sensitivities
+
+    # the score-function estimate over three realisations (both a kinetic and a
+    # mechanical parameter, so the distances' gradient is kept)
+    model = ng.make_model(2, 3, loading="velocity")
+    params = ng.Params(P=0.8, speed=1e-2).astype(jnp.float64)
+    states = ng.stack_states([ng.init_state(model, s, jnp.float64) for s in (0, 1, 2)])
+    sens = ensemble_sensitivities(model, states, params, wrt=("kT", "kappa_inter"),
+                                  n_steps=400, record_every=100, observables=("stress",))
+    out["gradient"]["score"] = {
+        "mean": np.asarray(sens["mean"]["stress"]).tolist(),
+        **{k: np.asarray(v).tolist() for k, v in sens["grad"]["stress"].items()},
+        **{f"stderr_{k}": np.asarray(v).tolist() for k, v in sens["stderr"]["stress"].items()}}
     return out
 
 

@@ -11,7 +11,7 @@ from nanogel_jax.model import make_step
 def _primitives(model):
     params = ng.Params()
     state = ng.init_state(model, 0)
-    jaxpr = jax.make_jaxpr(lambda s, p: make_step(model)(s, p, jnp.array(True)))(state, params)
+    jaxpr = jax.make_jaxpr(lambda s, p: make_step(model)(s, p, jnp.array(True))[0])(state, params)
     names = []
 
     def walk(jp):

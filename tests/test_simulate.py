@@ -8,7 +8,7 @@ import pytest
 
 import nanogel_jax as ng
 from nanogel_jax import capacity, simulate
-from nanogel_jax.state import NEIGHBOUR_OVERFLOW, SLOT_OVERFLOW
+from nanogel_jax.state import NEIGHBOUR_OVERFLOW, NONFINITE_POSITIONS, SLOT_OVERFLOW
 
 OBS = ("n_total", "n_labile", "energy")
 
@@ -364,3 +364,30 @@ def test_a_state_fitted_to_larger_capacities_runs_the_same_numbers(small):
     np.testing.assert_array_equal(np.asarray(a.positions), np.asarray(b.positions))
     for k in OBS:
         np.testing.assert_array_equal(ta.records[k], tb.records[k])
+
+
+def test_without_throw_a_member_that_goes_non_finite_freezes_and_the_others_run_on():
+    """``throw=False``: the failing member keeps its last good state and says what and
+    when (error bits, error_step, a warning); its batchmate runs as it would alone."""
+    model = ng.make_model(2, 3, kinetics=False)
+    s = ng.init_state(model, 0)
+    s = s.replace(positions=s.positions.at[0, 1, 0].add(0.9))  # squeeze a spring
+    batch = ng.stack_states([s, s])
+    params = ng.Params(dt=np.asarray([0.01, 3.0]))
+    with pytest.raises(ng.NonFiniteError, match="in realisation 1 of the batch"):
+        ng.run(model, batch, params, 200, record_every=50)
+    with pytest.warns(ng.NonFiniteWarning, match=r"non-finite at step \d+ in realisation 1 "
+                                                 "of the batch.*froze"):
+        out, traj = ng.run(model, batch, params, 200, record_every=50,
+                           observables=("energy",), throw=False)
+    error, at = np.asarray(out.error), np.asarray(out.error_step)
+    assert error[0] == 0 and at[0] == -1
+    assert error[1] & NONFINITE_POSITIONS and 0 <= at[1] < 200
+    assert int(out.step[0]) == 200 and int(out.step[1]) == at[1]  # frozen before the failure
+    assert np.all(np.isfinite(np.asarray(out.positions)))  # nothing non-finite returned
+    alone, t_alone = ng.run(model, s, ng.Params(dt=0.01), 200, record_every=50,
+                            observables=("energy",))
+    np.testing.assert_allclose(np.asarray(out.positions[0]), np.asarray(alone.positions),
+                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(traj.records["energy"][0], t_alone.records["energy"],
+                               rtol=1e-6)

@@ -1,4 +1,5 @@
-r"""Second-order nodal dynamics of a gLSM body with memory, and the ``lax.scan`` driver.
+r"""Second-order nodal dynamics of a gLSM body with memory, scanned by the package's one
+scan core (:func:`nanogel_jax.driver.scan_blocks`).
 
 Equation of motion per node (docs/model.md section 5), summed over its elements, with
 the lumped mass :math:`m_n = \rho_0 H_0 \sum_{e\ni n} A_0^e/3`:
@@ -26,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import integrators
+from ..driver import scan_blocks
 from . import verlet
 from .energy import DEFAULT_FORM, check_form, make_forces
 from .geometry import ReferenceGeometry, gamma, gather, jacobian
@@ -249,13 +251,10 @@ def make_simulator(
             y = jax.tree_util.tree_map(lambda old, new: jnp.where(keep, old, new), y, candidate)
             return (y, n + 1, status), None
 
-        def record(carry, _):
-            carry, _ = jax.lax.scan(one_step, carry, None, length=record_every)
-            return carry, carry[0]
-
         status0 = RunStatus(jnp.int32(OK), jnp.int32(-1), jnp.int32(-1))
         carry0 = (y0, jnp.int32(0), status0)
-        (_, _, status), states = jax.lax.scan(record, carry0, None, length=n_records)
+        (_, _, status), states, _ = scan_blocks(one_step, lambda c: (c, c[0]), carry0, None,
+                                                n_records, record_every)
         states = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), y0, states)
         return states, status
 

@@ -95,9 +95,9 @@ def _tune(args) -> int:
         "history": res.history, "target": target, "fitted_curve": fitted["stress"],
         "strain": fitted["strain"], "versions": io.versions(),
     })
-    from ..plotting import save
-
     import matplotlib.pyplot as plt
+
+    from ..plotting import save
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
     a.semilogy([h["loss"] for h in res.history])

@@ -24,12 +24,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import cache, capacity, simulate
-from ..model import Model
-from ..simulate import BATCH_AXIS
+from ..driver import check_schedule
+from ..model import Model, make_step
 from ..params import Params, validate
+from ..simulate import BATCH_AXIS
 from ..state import OVERFLOW_BITS, SLOT_OVERFLOW, NetworkState
 from . import estimators
-from .rollout import check_schedule, resolve_observables, rollout
+from .rollout import resolve_observables, rollout
 
 # Growth of a forward-mode sensitivity over the run past which ``jacobian`` warns: two
 # orders above every run measured (<= 8.4x without events, <= 4.2x with; docs/gradients.md).
@@ -37,14 +38,15 @@ GROWTH_WARNING = 1e3
 
 
 def _step_fn(model: Model, estimator: str, wrt: tuple[str, ...], batched: bool):
+    """The model's step with the kinetics strategy of ``estimator``
+    (:mod:`nanogel_jax.gradients.estimators`)."""
     axis = BATCH_AXIS if batched else None  # the realisation axis of the vmaps below
     if estimator == "pathwise":
-        return (estimators.replay_step(model, axis) if model.kinetics
-                else estimators.deterministic_step(model, axis))
+        return make_step(model, "replay" if model.kinetics else "stochastic", axis)
     if estimator == "relaxed":
-        return estimators.relaxed_step(model, axis)
+        return make_step(model, "relaxed", axis)
     mechanical = any(n not in estimators.KINETIC for n in wrt)
-    return estimators.score_step(model, positions_gradient=mechanical, batch_axis=axis)
+    return make_step(model, "score", axis, positions_gradient=mechanical)
 
 
 def _inputs(model, state, params, n_steps, estimator, events, record_every, checkpoint_every):

@@ -183,11 +183,33 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
+# The console script keeps the programs it compiles here (JAX's persistent compilation
+# cache, every program however quick its compilation: about 2 MiB for a scene), so that
+# the next command of the same scene and sample reads them back instead of compiling
+# them again (benchmarks/compile_cache.py); NANOGEL_COMPILATION_CACHE=off, or JAX's own
+# JAX_COMPILATION_CACHE_DIR and JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS, override it.
+COMPILATION_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) \
+    / "nanogel_jax" / "xla"
+
+
+def use_compilation_cache(environ=os.environ) -> str | None:
+    """Point JAX's persistent compilation cache at :data:`COMPILATION_CACHE` (through
+    the environment, before JAX is imported), unless the user chose otherwise; returns
+    the directory in use."""
+    if environ.get("NANOGEL_COMPILATION_CACHE", "").lower() in ("off", "0", "no"):
+        return None
+    environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(COMPILATION_CACHE))
+    environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    return environ["JAX_COMPILATION_CACHE_DIR"]
+
+
 def entry() -> None:
-    """The console script: :func:`main` with SIGTERM handled like Ctrl-C. An interrupted
+    """The console script: :func:`main` with SIGTERM handled like Ctrl-C, and the
+    persistent compilation cache (:func:`use_compilation_cache`). An interrupted
     command leaves at once after flushing its output (``os._exit``), without the
     interpreter's teardown, during which the XLA runtime can crash on work it was
     interrupted in."""
+    use_compilation_cache()
     signal.signal(signal.SIGTERM, _on_sigterm)
     code = main()
     if code in (130, 143):

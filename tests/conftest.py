@@ -1,8 +1,27 @@
+import os
+import shutil
 import subprocess
 import sys
+import tempfile
 
 import jax
 import pytest
+
+
+def pytest_configure(config):
+    """One persistent compilation cache for the whole test run, in a fresh temporary
+    directory, shared with the interpreters the tests start (through the environment):
+    a program compiled by one test module is read back by the next one that needs it
+    instead of being compiled again. Compile counts are unaffected (JAX reports a
+    read-back as a compilation), and nothing outlives the run."""
+    cache_dir = tempfile.mkdtemp(prefix="nanogel-test-xla-")
+    config.add_cleanup(lambda: shutil.rmtree(cache_dir, ignore_errors=True))
+    settings = {"jax_compilation_cache_dir": cache_dir,
+                "jax_persistent_cache_min_compile_time_secs": 0,
+                "jax_persistent_cache_min_entry_size_bytes": 0}
+    for name, value in settings.items():
+        jax.config.update(name, value)
+        os.environ[name.upper()] = str(value)
 
 
 @pytest.fixture(autouse=True, scope="module")

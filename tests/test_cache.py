@@ -95,3 +95,31 @@ def test_nothing_is_written_into_the_model():
     ensemble.estimate_memory(model, params, 20, 10, ("stress",))
     for m in {prep, unloaded(prep), model}:
         assert (set(vars(m)), set(vars(m.topology))) == fields
+
+
+def test_the_console_script_keeps_compiled_programs_across_commands(fresh_python, tmp_path):
+    """``nanogel`` points JAX's persistent compilation cache at the user's cache
+    directory (what a new process of the same scene reads back), unless told otherwise."""
+    from nanogel_jax.cli import COMPILATION_CACHE, use_compilation_cache
+
+    env = {}
+    assert use_compilation_cache(env) == str(COMPILATION_CACHE)
+    assert env == {"JAX_COMPILATION_CACHE_DIR": str(COMPILATION_CACHE),
+                   "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    assert COMPILATION_CACHE.parts[-2:] == ("nanogel_jax", "xla")
+    mine = {"JAX_COMPILATION_CACHE_DIR": str(tmp_path),
+            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "2"}
+    assert use_compilation_cache(mine) == str(tmp_path)  # one's own settings are kept
+    assert mine["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] == "2"
+    off = {"NANOGEL_COMPILATION_CACHE": "off"}
+    assert use_compilation_cache(off) is None and "JAX_COMPILATION_CACHE_DIR" not in off
+    # JAX takes the directory from the environment when it is imported after the call
+    done = fresh_python(
+        "import os\n"
+        "for k in ('JAX_COMPILATION_CACHE_DIR', 'JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS'):\n"
+        "    os.environ.pop(k, None)\n"
+        f"os.environ['XDG_CACHE_HOME'] = {str(tmp_path)!r}\n"
+        "from nanogel_jax import cli; cli.use_compilation_cache(); import jax\n"
+        "print(jax.config.jax_compilation_cache_dir)\n"
+        "print(jax.config.jax_persistent_cache_min_compile_time_secs)")
+    assert done.stdout.split() == [str(tmp_path / "nanogel_jax" / "xla"), "0.0"]

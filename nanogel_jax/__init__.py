@@ -24,7 +24,7 @@ _EXPORTS = {
     "Topology": "lattice", "bond_census": "lattice", "build_topology": "lattice",
     "initial_bonds": "lattice",
     "Model": "model", "init_state": "model", "make_model": "model", "make_step": "model",
-    "member": "model", "stack_states": "model",
+    "member": "state", "stack_states": "state",
     "Params": "params", "validate": "params",
     "draw_sample": "plotting",
     "prepare": "scenes.prepare",

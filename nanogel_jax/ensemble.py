@@ -45,9 +45,10 @@ import numpy as np
 
 from . import cache, distributed, io, simulate
 from . import observables as observables_lib
-from .model import REFRESH_GROUP, Model, init_state, stack_states
+from .model import REFRESH_GROUP, Model, init_state
 from .params import Params, validate
 from .scenes.prepare import prepare
+from .state import stack_states
 
 COMMAND = "ensemble"
 _FIELDS = tuple(f.name for f in dataclasses.fields(Params))

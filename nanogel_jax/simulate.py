@@ -4,13 +4,16 @@ r"""The run driver: chunks, recorders every k steps, errors and overflow.
 leading axis, ``vmap`` inside the compiled call), by ``n_steps`` steps. It records the
 chosen observables every ``record_every`` steps without keeping every step in
 memory, runs in host chunks of ``chunk_steps`` (for progress and bounded device
-memory), and turns error bits into exceptions at the chunk boundary:
+memory; each chunk is the scan core :func:`nanogel_jax.driver.scan_blocks` over the
+model's step), and turns error bits into exceptions at the chunk boundary:
 
 * an overflow of a fixed capacity (bond slots, incident lists, unit neighbours) grows
   that capacity on the host and reruns the chunk from its start (jax-md's
   ``allocate`` cannot run under ``jit``/``vmap``: jax-md issues 101, 192);
 * non-finite positions or rates raise :class:`NonFiniteError` naming the quantity, the
-  step and the realisation. Nothing returns NaNs silently.
+  step and the realisation (``throw=False``: that realisation freezes at its last good
+  step, a :class:`NonFiniteWarning` says so, and the others go on). Nothing returns
+  NaNs silently.
 
 Optionally the connected state of every slot after every step is recorded
 (``record_events``) and can be replayed (``replay_events``): the replayed run makes no

@@ -27,7 +27,7 @@ import numpy as np
 
 from .. import io, units
 from ..analysis import statistics
-from ..model import init_state, make_model, stack_states
+from ..model import init_state, make_model
 from ..params import Params, validate
 from ..scenes.prepare import prepare
 from ..scenes.stretch import (
@@ -38,6 +38,7 @@ from ..scenes.stretch import (
     summarise,
     summary_in_units,
 )
+from ..state import stack_states
 
 CONFIG = "experiment.json"
 CHECKPOINT = "checkpoint.npz"

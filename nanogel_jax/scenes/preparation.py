@@ -26,9 +26,9 @@ def preparation_stats(args) -> int:
 
     from .. import simulate
     from ..cli_core import model_and_params, vars_for_manifest
-    from ..model import init_state, stack_states
+    from ..model import init_state
     from ..observables import get as observable
-    from ..state import bond_counts
+    from ..state import bond_counts, stack_states
     from .prepare import default_equilibration_steps, default_notch, finish_preparation, unloaded
 
     model, params = model_and_params(args)

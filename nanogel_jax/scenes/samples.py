@@ -213,8 +213,9 @@ def _check_fits(path, prepared: dict, wanted: dict) -> None:
 
 def prepared_batch(model, params, seeds, args):
     """Independent realisations ``seeds`` prepared with ``params`` (P may be per member)."""
-    from ..model import init_state, stack_states
+    from ..model import init_state
     from ..presets import PRESETS, preparation_model
+    from ..state import stack_states
     from .prepare import prepare
 
     state = stack_states([init_state(model, s) for s in seeds])

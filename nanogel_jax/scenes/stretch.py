@@ -145,7 +145,7 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         ``(number of records so far, state of the member)``.
     """
     from .. import simulate
-    from ..model import member
+    from ..state import member
 
     if model.loading != "velocity":
         raise ValueError(f"the stretch scene needs model.loading='velocity', got "

@@ -23,7 +23,7 @@ def stretch_command(args) -> int:
     import jax.numpy as jnp
 
     from .. import plotting
-    from ..model import member
+    from ..state import member
     from .stretch import (
         load_checkpoint,
         pull_warnings,

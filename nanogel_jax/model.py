@@ -286,7 +286,7 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
     connected weights ``x`` of this step, no draws), ``"relaxed"`` (mean-field
     weights) or ``"score"`` (the stochastic events and their log-probability;
     ``positions_gradient`` as there). ``log_prob`` is the log-probability of the events
-    the step drew (0 but for ``"score"``, and for a frozen state).
+    the step drew: 0 unless ``"score"``, and 0 for a frozen or failing step.
 
     ``refresh_now`` is a scalar bool shared by the whole batch (so ``lax.cond`` stays a
     real branch under ``vmap``). ``batch_axis`` names the ``vmap`` axis the step will

@@ -32,6 +32,7 @@ _EXPORTS = {
     "Trajectory": "simulate", "run": "simulate",
     "BondTable": "state", "NetworkState": "state", "bond_counts": "state",
     "describe_error": "state",
+    "use_cpu_cores": "cores",
 }
 
 __all__ = sorted([*_EXPORTS, "units"])

@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import cores
 from .errors import CapacityError
 
 # Every subcommand: the module that adds its options, and its line in `nanogel --help`
@@ -204,12 +205,15 @@ def use_compilation_cache(environ=os.environ) -> str | None:
 
 
 def entry() -> None:
-    """The console script: :func:`main` with SIGTERM handled like Ctrl-C, and the
-    persistent compilation cache (:func:`use_compilation_cache`). An interrupted
+    """The console script: :func:`main` with SIGTERM handled like Ctrl-C, the
+    persistent compilation cache (:func:`use_compilation_cache`) and one
+    single-threaded device per CPU core (:func:`nanogel_jax.cores.use_cpu_cores`),
+    both set before JAX starts. An interrupted
     command leaves at once after flushing its output (``os._exit``), without the
     interpreter's teardown, during which the XLA runtime can crash on work it was
     interrupted in."""
     use_compilation_cache()
+    cores.use_cpu_cores()
     signal.signal(signal.SIGTERM, _on_sigterm)
     code = main()
     if code in (130, 143):

@@ -45,6 +45,17 @@ def batch_sharding() -> NamedSharding | None:
                          PartitionSpec(BATCH_MESH_AXIS))
 
 
+def sharding_for(batch: int) -> NamedSharding | None:
+    """Sharding of a batch of ``batch`` members over the most local devices whose number
+    divides it (``None``: one device, or no count above 1 divides it)."""
+    devices = jax.local_devices()
+    k = max(d for d in range(1, len(devices) + 1) if batch % d == 0)
+    if k == 1:
+        return None
+    return NamedSharding(Mesh(np.array(devices[:k]), (BATCH_MESH_AXIS,)),
+                         PartitionSpec(BATCH_MESH_AXIS))
+
+
 def shard_batch(tree, sharding: NamedSharding | None):
     """Place every leaf with a leading batch axis on ``sharding``; scalars are replicated.
 

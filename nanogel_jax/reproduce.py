@@ -11,35 +11,14 @@ reproduction across sittings.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from .experiments.publication import experiments, run_all
 from .experiments.report import HOLDS
 
 
-def _hint_cpu_devices() -> None:
-    """On a multi-core CPU with one XLA device, say how to use the cores.
-
-    One CPU device spreads a small batch (the slow pulls run 2-24 members) over one core
-    only; one host device per core shards each batch and about doubles the speed on two
-    cores. The committed reports ran with two; every result records the count
-    (``versions.devices``).
-    """
-    import os
-
-    import jax
-
-    cores = os.cpu_count() or 1
-    if jax.default_backend() == "cpu" and jax.device_count() == 1 and cores > 1:
-        print(f"nanogel reproduce: one CPU device on {cores} cores; the committed reports "
-              "ran with XLA_FLAGS=--xla_force_host_platform_device_count=2 (about twice as "
-              "fast here)", file=sys.stderr)
-
-
 def _reproduce(args) -> int:
     out = Path(args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce"))
-    _hint_cpu_devices()
     summary = run_all(out, args.quick, only=args.only, progress=args.progress)
     for c in summary["claims"]:
         print(f"  {HOLDS[c['holds']]:3}  {c['claim']}: {c['measured']}")

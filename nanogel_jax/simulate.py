@@ -37,7 +37,7 @@ from . import cache, memory, stability
 from . import observables as observables_lib
 from .bond_updates import refreshes
 from .capacity import capacities, grow
-from .distributed import BATCH_MESH_AXIS
+from .distributed import BATCH_MESH_AXIS, shard_batch, sharding_for
 from .driver import scan_blocks
 from .errors import (
     CapacityError,
@@ -95,6 +95,18 @@ def batch_mesh(state: NetworkState) -> Mesh | None:
             and tuple(sharding.spec)[:1] == (BATCH_MESH_AXIS,)):
         return sharding.mesh
     return None
+
+
+def spread(state: NetworkState, params: Params) -> tuple[NetworkState, Params]:
+    """A batch not yet laid over devices, laid over the most local devices that divide it
+    (``distributed.sharding_for``; each member's numbers are unchanged); anything else
+    as it is."""
+    if np.ndim(state.step) != 1 or batch_mesh(state) is not None:
+        return state, params
+    sharding = sharding_for(int(np.shape(state.step)[0]))
+    if sharding is None:
+        return state, params
+    return shard_batch(state, sharding), shard_batch(params, sharding)
 
 
 def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, ...],
@@ -252,7 +264,10 @@ def run(
 
     Args:
         model: the static model.
-        state: one realisation, or a batch stacked along a leading axis.
+        state: one realisation, or a batch stacked along a leading axis. A batch is
+            run over the local devices (:func:`spread`): with several, as on the command
+            line's CPU layout (:mod:`nanogel_jax.cores`), each runs its share of the
+            members.
         params: traced parameters; a leaf with a leading batch axis is swept per member.
         n_steps: steps to take (a multiple of ``record_every``).
         record_every: steps between records (default ``n_steps``: one record at the end).
@@ -324,6 +339,7 @@ def run(
         failed = np.asarray(state.error).reshape(-1) != 0
     while done < n_steps:
         n = min(chunk_steps, n_steps - done)
+        state, params = spread(state, params)  # again after a growth
         fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes, stop,
                        batch_mesh(state) if batched else None)
         ev_in = None

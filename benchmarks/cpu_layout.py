@@ -1,12 +1,14 @@
-"""What the CPU layout of the ``nanogel`` command (one single-threaded device per core,
+"""What the CPU layout of the ``nanogel`` command (one device per core,
 ``nanogel_jax.cores``) gains over JAX's default (one device, a thread per core), in one
-run: the engine's 12x15 RK4 steps/s single and batched, and whole commands.
+run: the engine's 12x15 RK4 steps/s single and batched, and (``--commands``) whole
+commands. A third layout, one device with one thread (``JAX_NUM_CPU_DEVICES=1
+PJRT_NPROC=1``, set by hand), is what a single realisation alone runs fastest on.
 
-Usage: ``python benchmarks/cpu_layout.py [--rounds 3] [--quick] [--out ...json]``
+Usage: ``python benchmarks/cpu_layout.py [--rounds 4] [--commands] [--quick] [--out ...]``
 
-Every figure comes from a fresh interpreter started with one layout or the other
-(``NANOGEL_CPU_DEVICES=off`` for JAX's), the two alternating round by round so that
-both see the same load on a shared machine; the engine figures are the best of
+Every figure comes from a fresh interpreter started with one layout or another
+(``NANOGEL_CPU_DEVICES=off`` for JAX's), the layouts alternating round by round so
+that all see the same load on a shared machine; the engine figures are the best of
 several compiled calls (after a warm-up) on one prepared 12x15 sample pulled at
 V = 5e-4 d/tau (``throughput.prepared``); a command's figure is its wall time with the
 persistent compilation cache off (both layouts compile everything). The final positions
@@ -32,7 +34,9 @@ sys.path.insert(0, os.path.dirname(__file__))
 from throughput import machine  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-LAYOUTS = ("jax", "cores")
+LAYOUTS = {"jax": {"NANOGEL_CPU_DEVICES": "off"}, "cores": {},
+           "one-thread": {"JAX_NUM_CPU_DEVICES": "1", "PJRT_NPROC": "1"}}
+COMMAND_LAYOUTS = ("jax", "cores")
 
 PREPARE = """
 import sys, numpy as np, jax
@@ -46,7 +50,7 @@ ENGINE = """
 import json, sys, time
 import numpy as np
 import nanogel_jax as ng
-devices = ng.use_cpu_cores() if {layout!r} == "cores" else None
+ng.use_cpu_cores()  # as the command line; the environment may leave the layout as it is
 import jax
 sys.path.insert(0, {here!r})
 import throughput
@@ -68,14 +72,16 @@ print("RESULT" + json.dumps(out))
 """
 
 
-def child(code: str, layout: str) -> str:
+def layout_env(layout: str) -> dict:
     env = {k: v for k, v in os.environ.items()
            if k not in ("PJRT_NPROC", "NPROC", "JAX_NUM_CPU_DEVICES", "NANOGEL_CPU_DEVICES")}
     env["NANOGEL_COMPILATION_CACHE"] = "off"
-    if layout == "jax":
-        env["NANOGEL_CPU_DEVICES"] = "off"
-    done = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], env=env,
-                          capture_output=True, text=True)
+    return {**env, **LAYOUTS[layout]}
+
+
+def child(code: str, layout: str) -> str:
+    done = subprocess.run([sys.executable, "-c", textwrap.dedent(code)],
+                          env=layout_env(layout), capture_output=True, text=True)
     if done.returncode:
         raise SystemExit(f"child ({layout}) failed:\n{done.stdout[-2000:]}{done.stderr[-3000:]}")
     return done.stdout
@@ -83,11 +89,7 @@ def child(code: str, layout: str) -> str:
 
 def command_time(argv, layout: str) -> float:
     """Wall seconds of ``python -m nanogel_jax *argv`` in a new process."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PJRT_NPROC", "NPROC", "JAX_NUM_CPU_DEVICES", "NANOGEL_CPU_DEVICES")}
-    env["NANOGEL_COMPILATION_CACHE"] = "off"
-    if layout == "jax":
-        env["NANOGEL_CPU_DEVICES"] = "off"
+    env = layout_env(layout)
     with tempfile.TemporaryDirectory() as out:
         t = time.perf_counter()
         done = subprocess.run([sys.executable, "-m", "nanogel_jax", *argv, "--out",
@@ -101,12 +103,14 @@ def command_time(argv, layout: str) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--rounds", type=int, default=3, help="alternations of the layouts")
-    ap.add_argument("--quick", action="store_true", help="fewer steps, no commands")
+    ap.add_argument("--rounds", type=int, default=4, help="alternations of the layouts")
+    ap.add_argument("--commands", action="store_true",
+                    help="also time two whole commands (about 6 minutes a round)")
+    ap.add_argument("--quick", action="store_true", help="fewer steps")
     ap.add_argument("--out", default=str(Path(HERE) / "results" / "cpu_layout.json"))
     args = ap.parse_args(argv)
     n_single, n_batch, reps = (300, 100, 2) if args.quick else (2000, 400, 4)
-    commands = {} if args.quick else {
+    commands = {} if not args.commands else {
         "stretch 12x15, 2 P x 8 seeds, V = 1e-2, to strain 0.02": [
             "stretch", "--rows", "12", "--cols", "15", "--seeds", "8", "--P", "0.8",
             "--P", "1.0", "--speed", "1e-2", "--max-strain", "0.02"],
@@ -115,21 +119,24 @@ def main(argv=None) -> int:
             "--stress", "0.6", "--stress", "0.66", "--horizon", "3000"],
     }
     engine = {layout: [] for layout in LAYOUTS}
-    walls = {name: {layout: [] for layout in LAYOUTS} for name in commands}
+    walls = {name: {layout: [] for layout in COMMAND_LAYOUTS} for name in commands}
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "prepared.npz")
         child(PREPARE.format(here=HERE, path=path), "jax")
         for r in range(args.rounds):
-            for layout in LAYOUTS if r % 2 == 0 else LAYOUTS[::-1]:
+            order = list(LAYOUTS) if r % 2 == 0 else list(LAYOUTS)[::-1]
+            for layout in order:
                 out = child(ENGINE.format(layout=layout, here=HERE, path=path,
                                           n_single=n_single, n_batch=n_batch, reps=reps),
                             layout)
                 engine[layout].append(json.loads(out.split("RESULT", 1)[1]))
                 for name, words in commands.items():
-                    walls[name][layout].append(command_time(words, layout))
+                    if layout in COMMAND_LAYOUTS:
+                        walls[name][layout].append(command_time(words, layout))
                 print(f"round {r + 1} {layout}: {engine[layout][-1]}", flush=True)
-        same = {name: bool(np.array_equal(np.load(f"{path}.{name}.jax.npy"),
-                                          np.load(f"{path}.{name}.cores.npy")))
+        same = {name: all(np.array_equal(np.load(f"{path}.{name}.jax.npy"),
+                                         np.load(f"{path}.{name}.{layout}.npy"))
+                          for layout in LAYOUTS)
                 for name in ("single", "batch32")}
     rows = {}
     for key, label in (("single", "engine 12x15 single, steps/s"),
@@ -138,17 +145,18 @@ def main(argv=None) -> int:
         rows[label] = {**best, "cores_over_jax": best["cores"] / best["jax"],
                        "all": {layout: [e[key] for e in engine[layout]] for layout in LAYOUTS}}
     for name in commands:
-        best = {layout: min(walls[name][layout]) for layout in LAYOUTS}
+        best = {layout: min(walls[name][layout]) for layout in COMMAND_LAYOUTS}
         rows[f"{name}, wall s"] = {**best, "cores_over_jax": best["cores"] / best["jax"],
                                    "all": walls[name]}
     devices = {layout: engine[layout][0]["devices"] for layout in LAYOUTS}
     print(f"\n| figure | JAX's layout ({devices['jax']} device) | one device per core "
-          f"({devices['cores']}) | cores / JAX |")
-    print("|---|---|---|---|")
+          f"({devices['cores']}) | cores / JAX | one device, one thread |")
+    print("|---|---|---|---|---|")
     for label, row in rows.items():
+        one = f"{row['one-thread']:.0f}" if "one-thread" in row else "-"
         print(f"| {label} | {row['jax']:.0f} | {row['cores']:.0f} | "
-              f"{row['cores_over_jax']:.2f} |")
-    print(f"final positions bit for bit the same under both layouts: {same}")
+              f"{row['cores_over_jax']:.2f} | {one} |")
+    print(f"final positions bit for bit the same under every layout: {same}")
     result = {"machine": machine(), "devices": devices, "rows": rows,
               "positions_identical": same, "rounds": args.rounds,
               "steps": {"single": n_single, "batch32": n_batch}, "repetitions": reps,

@@ -38,6 +38,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(__file__))
 from throughput import machine  # noqa: E402
 
+from nanogel_jax import cores  # noqa: E402
+
 import nanogel_jax as ng  # noqa: E402
 from nanogel_jax.cli import main  # noqa: E402
 from nanogel_jax.scenes.prepare import default_equilibration_steps  # noqa: E402
@@ -117,6 +119,7 @@ def main_(argv=None) -> int:
     ap.add_argument("--horizon", type=int, default=3000, help="steps under constant stress")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "scenes.json"))
     args = ap.parse_args(argv)
+    cores.use_cpu_cores()  # the command line's CPU layout, before JAX starts
 
     sample = ["--rows", str(args.rows), "--cols", str(args.cols), "--seeds", str(args.seeds)]
     pull = ["--max-strain", str(args.max_strain)]

@@ -1,25 +1,24 @@
-r"""How the CPU's cores run the compiled programs: one single-threaded XLA device per core.
+r"""How the CPU's cores run a batch: one XLA device per core, each stepping its own members.
 
-JAX's default CPU layout is one device whose programs hand their kernels to a pool of
-one thread per core. A step of a sample of this project's size is about a hundred
-small kernels (a 12x15 RK4 step: ~90 kernels of 1-4 us), and handing them between
-threads costs more than it gains: a single 12x15 realisation runs about 1.3x faster on
-one thread than on two (docs/performance.md). :func:`use_cpu_cores` lays the CPU out as
-one device per core, each running its programs on one thread; a batch is then laid
-over the devices (``distributed.batch_sharding``, what :func:`nanogel_jax.run` does
-with a batch on its own), each core stepping its own members.
+JAX's default CPU layout is one device whose programs split their kernels over a pool
+of threads, one per core. A step of a sample of this project's size is about a hundred
+small kernels (a 12x15 RK4 step: ~90 kernels of 1-4 us), too small to gain much from
+being split. :func:`use_cpu_cores` lays the CPU out as one device per core instead, and
+a batch is laid over the devices (``simulate.spread``, what :func:`nanogel_jax.run`
+does with a batch of its own accord), each device stepping its own members as one
+vmapped batch: a batch of 32 12x15 realisations runs about 1.1x faster on two cores
+(``benchmarks/cpu_layout.py``, docs/performance.md "CPU layout"). One realisation
+runs on one device as before, at the same speed.
 
 Numbers do not change: the kernels are the same, and each member of a batch laid over
-devices is bit for bit what it is unsharded (the batch votes of the step are per
-device, and a vote decides only whether a branch with the same outcome runs).
+devices is bit for bit what it is alone (the batch votes of the step are per device,
+and a vote decides only whether a branch with the same outcome runs).
 
 The ``nanogel`` command line calls :func:`use_cpu_cores` before JAX starts; in Python
 call it first (``ng.use_cpu_cores()`` right after the imports). ``NANOGEL_CPU_DEVICES``
-overrides it: ``off`` keeps JAX's layout (faster for one very large realisation, about
-80x80 units and up on two cores, whose kernels are worth splitting), an integer sets
-the number of devices. A layout set by hand (``PJRT_NPROC``, ``NPROC``,
-``JAX_NUM_CPU_DEVICES`` or ``--xla_force_host_platform_device_count`` in
-``XLA_FLAGS``) is left as it is.
+overrides it: ``off`` keeps JAX's layout, an integer sets the number of devices. A
+layout set by hand (``JAX_NUM_CPU_DEVICES``, or
+``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``) is left as it is.
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ import sys
 import warnings
 
 SWITCH = "NANOGEL_CPU_DEVICES"
-_BY_HAND = ("PJRT_NPROC", "NPROC", "JAX_NUM_CPU_DEVICES")
+_BY_HAND = ("JAX_NUM_CPU_DEVICES",)
 
 
 def available_cores() -> int:
@@ -42,8 +41,8 @@ def available_cores() -> int:
 
 
 def use_cpu_cores(cores: int | None = None, environ=os.environ) -> int | None:
-    """Lay the CPU out as ``cores`` single-threaded devices (default: one per available
-    core), before JAX's backend starts (see the module docstring).
+    """Lay the CPU out as ``cores`` devices (default: one per available core), before
+    JAX's backend starts (see the module docstring).
 
     Returns the number of CPU devices set, or ``None`` where the layout is left as it is:
     ``NANOGEL_CPU_DEVICES=off``, a layout set by hand, one core, or a backend already
@@ -80,7 +79,6 @@ def use_cpu_cores(cores: int | None = None, environ=os.environ) -> int | None:
                           RuntimeWarning, stacklevel=2)
             return None
     environ["JAX_NUM_CPU_DEVICES"] = str(n)
-    environ["PJRT_NPROC"] = "1"  # the CPU client's thread pool (read when it starts)
     return n
 
 

@@ -1,4 +1,4 @@
-"""The CPU layout of one single-threaded device per core (``nanogel_jax.cores``), and a
+"""The CPU layout of one device per core (``nanogel_jax.cores``), and a
 batch run over several devices without being asked (``simulate.spread``)."""
 
 import os
@@ -10,11 +10,10 @@ import pytest
 
 from nanogel_jax import cores
 
-LAYOUT_VARIABLES = ("PJRT_NPROC", "NPROC", "JAX_NUM_CPU_DEVICES", "XLA_FLAGS", cores.SWITCH)
+LAYOUT_VARIABLES = ("JAX_NUM_CPU_DEVICES", "XLA_FLAGS", cores.SWITCH)
 
 
-@pytest.mark.parametrize("by_hand", [{"PJRT_NPROC": "4"}, {"NPROC": "2"},
-                                     {"JAX_NUM_CPU_DEVICES": "1"},
+@pytest.mark.parametrize("by_hand", [{"JAX_NUM_CPU_DEVICES": "1"},
                                      {"XLA_FLAGS": "--xla_force_host_platform_device_count=3"},
                                      {cores.SWITCH: "off"}])
 def test_a_layout_chosen_by_hand_or_switched_off_is_left_alone(by_hand):
@@ -52,7 +51,7 @@ def test_a_batch_runs_over_the_devices_with_each_members_numbers_unchanged():
     assert ng.use_cpu_cores() == 3
     import jax
     import os
-    assert jax.local_device_count() == 3 and os.environ["PJRT_NPROC"] == "1"
+    assert jax.local_device_count() == 3 and os.environ["JAX_NUM_CPU_DEVICES"] == "3"
     model = ng.make_model(2, 3, loading="stress")
     params = ng.Params(stress=0.6)
     alone = [ng.run(model, ng.init_state(model, s), params, 600, record_every=100,

@@ -37,9 +37,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from throughput import machine  # noqa: E402
-
 from nanogel_jax import cores  # noqa: E402
+
+# the command line's CPU layout, before an import starts JAX's backend (jax-md's does)
+cores.use_cpu_cores()
+from throughput import machine  # noqa: E402
 
 from nanogel_jax.cli import main  # noqa: E402
 
@@ -168,7 +170,6 @@ def main_(argv=None) -> int:
     ap.add_argument("--resume", action="store_true", help="continue an interrupted design")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "designs.json"))
     args = ap.parse_args(argv)
-    cores.use_cpu_cores()  # the command line's CPU layout, before JAX starts
     row = run(args.design, Path(args.work), args.resume)
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {"rows": {}}

@@ -36,9 +36,11 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from throughput import machine  # noqa: E402
-
 from nanogel_jax import cores  # noqa: E402
+
+# the command line's CPU layout, before an import starts JAX's backend (jax-md's does)
+cores.use_cpu_cores()
+from throughput import machine  # noqa: E402
 
 import nanogel_jax as ng  # noqa: E402
 from nanogel_jax.cli import main  # noqa: E402
@@ -119,7 +121,6 @@ def main_(argv=None) -> int:
     ap.add_argument("--horizon", type=int, default=3000, help="steps under constant stress")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "scenes.json"))
     args = ap.parse_args(argv)
-    cores.use_cpu_cores()  # the command line's CPU layout, before JAX starts
 
     sample = ["--rows", str(args.rows), "--cols", str(args.cols), "--seeds", str(args.seeds)]
     pull = ["--max-strain", str(args.max_strain)]

@@ -46,7 +46,7 @@ def machine() -> dict:
             "python": platform.python_version(), "jax": jax.__version__,
             "backend": jax.default_backend(), "numpy": np.__version__,
             "devices": jax.local_device_count(),  # one per core under nanogel_jax.cores
-            "cpu_threads_per_device": os.environ.get("PJRT_NPROC", "one per core")}
+            "cpu_client_threads": os.environ.get("PJRT_NPROC", "one per core")}
 
 
 def best_of(fn, reps: int, clock=time.perf_counter) -> float:

@@ -23,10 +23,12 @@ counter and its candidate refresh follows its own motion
 (``candidates.refresh_if_moved``), so they are bit-identical to a run of the member
 alone or of its point as one batch.
 
-The batch runs on the default device (:func:`nanogel_jax.ensemble.run_ensemble` lays
-batches over several). Finished members are written as they finish (``out``: one part per chunk end,
-``stream-NNNNN``), so an interrupted sweep resumes with the members it had not
-finished; those in flight start again from their preparation, with the same numbers.
+The batch is laid over the local devices by :func:`~nanogel_jax.simulate.run` (the
+most whose number divides ``batch_size``; one per core on the command line,
+:mod:`nanogel_jax.cores`). Finished members are written as they finish (``out``: one
+part per chunk end, ``stream-NNNNN``), so an interrupted sweep resumes with the
+members it had not finished; those in flight start again from their preparation, with
+the same numbers.
 """
 
 from __future__ import annotations

@@ -73,3 +73,19 @@ def test_a_batch_runs_over_the_devices_with_each_members_numbers_unchanged():
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "SPREAD-OK" in out.stdout
+
+
+def test_the_console_script_sets_the_layout_before_jax_starts(fresh_python):
+    done = fresh_python(
+        "import os\n"
+        f"for k in {LAYOUT_VARIABLES!r}:\n"
+        "    os.environ.pop(k, None)\n"
+        f"os.environ[{cores.SWITCH!r}] = '2'\n"
+        "from nanogel_jax import cli\n"
+        "def command():\n"
+        "    import jax\n"
+        "    print(jax.local_device_count(), jax.default_backend())\n"
+        "    return 0\n"
+        "cli.main = command\n"
+        "cli.entry()\n")
+    assert done.stdout.split() == ["2", "cpu"]

@@ -25,12 +25,12 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
+from compile_cache import timed  # noqa: E402
 from throughput import machine  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -87,20 +87,6 @@ def child(code: str, layout: str) -> str:
     return done.stdout
 
 
-def command_time(argv, layout: str) -> float:
-    """Wall seconds of ``python -m nanogel_jax *argv`` in a new process."""
-    env = layout_env(layout)
-    with tempfile.TemporaryDirectory() as out:
-        t = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "nanogel_jax", *argv, "--out",
-                               str(Path(out) / "run"), "--no-progress"], env=env,
-                              capture_output=True, text=True)
-        wall = time.perf_counter() - t
-    if done.returncode:
-        raise SystemExit(f"{' '.join(argv)} failed:\n{done.stderr[-2000:]}")
-    return wall
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=4, help="alternations of the layouts")
@@ -132,7 +118,7 @@ def main(argv=None) -> int:
                 engine[layout].append(json.loads(out.split("RESULT", 1)[1]))
                 for name, words in commands.items():
                     if layout in COMMAND_LAYOUTS:
-                        walls[name][layout].append(command_time(words, layout))
+                        walls[name][layout].append(timed(words, layout_env(layout)))
                 print(f"round {r + 1} {layout}: {engine[layout][-1]}", flush=True)
         same = {name: all(np.array_equal(np.load(f"{path}.{name}.jax.npy"),
                                          np.load(f"{path}.{name}.{layout}.npy"))

@@ -206,11 +206,10 @@ def use_compilation_cache(environ=os.environ) -> str | None:
 
 def entry() -> None:
     """The console script: :func:`main` with SIGTERM handled like Ctrl-C, the
-    persistent compilation cache (:func:`use_compilation_cache`) and one device per
-    CPU core (:func:`nanogel_jax.cores.use_cpu_cores`),
-    both set before JAX starts. An interrupted
-    command leaves at once after flushing its output (``os._exit``), without the
-    interpreter's teardown, during which the XLA runtime can crash on work it was
+    persistent compilation cache (:func:`use_compilation_cache`) and one device per CPU
+    core (:func:`nanogel_jax.cores.use_cpu_cores`), both set before JAX starts. An
+    interrupted command leaves at once after flushing its output (``os._exit``), without
+    the interpreter's teardown, during which the XLA runtime can crash on work it was
     interrupted in."""
     use_compilation_cache()
     cores.use_cpu_cores()

@@ -6,9 +6,10 @@ small kernels (a 12x15 RK4 step: ~90 kernels of 1-4 us), too small to gain much 
 being split. :func:`use_cpu_cores` lays the CPU out as one device per core instead, and
 a batch is laid over the devices (``simulate.spread``, what :func:`nanogel_jax.run`
 does with a batch of its own accord), each device stepping its own members as one
-vmapped batch: a batch of 32 12x15 realisations runs about 1.1x faster on two cores
-(``benchmarks/cpu_layout.py``, docs/performance.md "CPU layout"). One realisation
-runs on one device as before, at the same speed.
+vmapped batch: on two cores a batch of 32 12x15 realisations runs about 1.1x faster
+(``benchmarks/cpu_layout.py``) and the publication-size designs 1.2-1.7x
+(``benchmarks/designs.py``; docs/performance.md "CPU layout"). One realisation runs
+on one device as before, at the same speed.
 
 Numbers do not change: the kernels are the same, and each member of a batch laid over
 devices is bit for bit what it is alone (the batch votes of the step are per device,

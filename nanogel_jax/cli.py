@@ -92,6 +92,12 @@ def build_parser(command: str | None = "all") -> argparse.ArgumentParser:
         prog="nanogel",
         description="Differentiable simulation of self-healing nanogel networks "
         "(nanogel_jax). Run `nanogel <command> --help` for each command's options.",
+        epilog="environment:\n"
+        "  NANOGEL_COMPILATION_CACHE=off  compile every program again (default: keep them\n"
+        f"                                 in {COMPILATION_CACHE})\n"
+        "  NANOGEL_CPU_DEVICES=off|N      JAX's CPU layout, or N devices (default: one "
+        "device per core,\n"
+        "                                 each batch laid over them; docs/performance.md)",
         formatter_class=Formatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="command", required=True)

@@ -89,3 +89,10 @@ def test_the_console_script_sets_the_layout_before_jax_starts(fresh_python):
         "cli.main = command\n"
         "cli.entry()\n")
     assert done.stdout.split() == ["2", "cpu"]
+
+
+def test_nanogel_help_names_the_layout_switch():
+    from nanogel_jax.cli import build_parser
+
+    text = build_parser(None).format_help()
+    assert f"{cores.SWITCH}=off|N" in text and "NANOGEL_COMPILATION_CACHE=off" in text

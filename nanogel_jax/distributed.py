@@ -38,11 +38,7 @@ def n_local_devices() -> int:
 
 def batch_sharding() -> NamedSharding | None:
     """Sharding of a leading batch axis over all local devices (None for one device)."""
-    devices = jax.local_devices()
-    if len(devices) == 1:
-        return None
-    return NamedSharding(Mesh(np.array(devices), (BATCH_MESH_AXIS,)),
-                         PartitionSpec(BATCH_MESH_AXIS))
+    return sharding_for(n_local_devices())
 
 
 def sharding_for(batch: int) -> NamedSharding | None:

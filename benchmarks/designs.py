@@ -15,7 +15,11 @@ Usage: ``python benchmarks/designs.py DESIGN [--work DIR] [--out ...json]``
   steps, so the comparison is statistical.
 * ``stretch``, ``stretch-fast``: ``nanogel stretch`` on 12x15 at V = 1e-3 d/tau
   (``--units intra``), P = 0.8 and 1.0 paired, 8 seeds, to strain 0.6, with the
-  default integrator (RK4 dt = 0.01) and with ``--preset fast`` (Euler dt = 0.04).
+  default integrator (RK4 dt = 0.01) and with ``--preset fast`` (Euler dt = 0.04); a
+  realisation leaves the pull once its fracture is confirmed, so the executed
+  sample-steps are those of the realisations while they were pulled.
+* ``stretch-keep-fractured``: the RK4 stretch with ``--keep-fractured``, every
+  realisation pulled until all have fractured (the batch of 16 throughout).
 
 Each design runs in its own run folder under ``--work`` (default
 ``benchmarks/runs/``, not committed) and can be interrupted and continued with
@@ -55,6 +59,7 @@ DESIGNS = {
                                          "fast"]),
     "stretch": ("stretch", STRETCH),
     "stretch-fast": ("stretch", [*STRETCH, "--preset", "fast"]),
+    "stretch-keep-fractured": ("stretch", [*STRETCH, "--keep-fractured"]),
 }
 
 
@@ -69,10 +74,15 @@ def _sample_steps(command: str, folder: Path, result: dict) -> dict:
         stop_step = np.concatenate([p["stop_step"] for p in parts])
         return {"designed": int(stopped.size * horizon),
                 "executed": int(np.where(stopped, stop_step, horizon).sum())}
+    # a stretch: the steps every realisation was pulled for (it leaves once its
+    # fracture is confirmed; n_pulled counts those still pulled at each record)
     records = np.load(folder / "result.npz")
-    n_records = len(records[f"P{result['P'][0]:g}_strain"])
-    members = len(result["P"]) * len(next(iter(result["seeds"].values())))
-    return {"executed": int(n_records * result["record_every_steps"] * members)}
+    if f"P{result['P'][0]:g}_n_pulled" not in records:  # every member to the end
+        n_records = len(records[f"P{result['P'][0]:g}_strain"])
+        members = len(result["P"]) * len(next(iter(result["seeds"].values())))
+        return {"executed": int(n_records * result["record_every_steps"] * members)}
+    pulled = sum(int(records[f"P{P:g}_n_pulled"].sum()) for P in result["P"])
+    return {"executed": pulled * result["record_every_steps"]}
 
 
 def _members(folder: Path) -> dict[str, np.ndarray]:

@@ -182,18 +182,6 @@ class EnsembleResult:
         return (self.stop_step >= 0).reshape((-1,) + (1,) * (ndim - 1))
 
 
-def _compaction_sizes(batch: int, n_dev: int) -> list[int]:
-    """Fixed batch sizes a chunk may shrink to: B, B/2, ... (multiples of the devices)."""
-    sizes, b = [], batch
-    while True:
-        b_dev = n_dev * math.ceil(b / n_dev)
-        if not sizes or b_dev < sizes[-1]:
-            sizes.append(b_dev)
-        if b_dev <= n_dev:
-            return sizes
-        b = b // 2
-
-
 def _take_rows(tree, rows, sharding):
     rows = np.asarray(rows)
     return distributed.shard_batch(
@@ -214,7 +202,7 @@ def _run_chunk(model, params, chunk: Members, *, n_steps, record_every, names, s
     written = np.zeros(B, int)
     stop_step = np.full(B, -1, np.int64)
     rows = np.arange(B)  # member of each row of the running batch
-    sizes = _compaction_sizes(B, n_dev)
+    sizes = distributed.compaction_sizes(B, n_dev)
     done = 0
     while done < n_steps:
         n = min(compact_every, n_steps - done)
@@ -232,11 +220,10 @@ def _run_chunk(model, params, chunk: Members, *, n_steps, record_every, names, s
         live = np.flatnonzero(real & ~stopped)
         if stop is None or live.size == 0:
             break
-        size = next(s for s in reversed(sizes) if s >= live.size)
-        if size < len(rows):  # compact: live rows, padded with a frozen (stopped) row
-            pad = np.flatnonzero(stopped)[0]
-            keep = np.concatenate([live, np.full(size - live.size, pad)])
-            rows = np.where(np.arange(size) < live.size, rows[keep], -1)
+        # compact: live rows, padded with a frozen (stopped) row
+        compacted = distributed.compact(rows, live, sizes, pad=int(np.argmax(stopped)))
+        if compacted is not None:
+            keep, rows = compacted
             state, p = _take_rows(state, keep, sharding), _take_rows(p, keep, sharding)
     for name, r in out.items():  # frozen members: their records stay at the last one
         for m in np.flatnonzero(written < n_rec):

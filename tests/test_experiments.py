@@ -50,9 +50,9 @@ def test_interrupted_pull_resumes_bit_identical(tmp_path, monkeypatch):
     def interrupted(*args, on_chunk=None, **kwargs):
         calls = []
 
-        def stop_after_two(state, parts, done):
-            on_chunk(state, parts, done)
-            calls.append(done)
+        def stop_after_two(*chunk):
+            on_chunk(*chunk)
+            calls.append(chunk[2])
             if len(calls) == 2:
                 raise Interrupt
 

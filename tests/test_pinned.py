@@ -34,8 +34,9 @@ def numbers() -> dict:
     out = {}
     model = ng.make_model(3, 4, loading="velocity")
     params = ng.Params(P=0.8, speed=5e-3).astype(jnp.float64)
+    # every member pulled until all have fractured: the records past a fracture too
     _, rec, _ = run_stretch(model, _batch(model, params), params,
-                            Stretch(max_strain=0.2), snapshot_member=None)
+                            Stretch(max_strain=0.2, keep_fractured=True), snapshot_member=None)
     out["stretch"] = {k: np.asarray(rec[k]).tolist() for k in
                       ("fracture_strain", "stress", "drag_stress", "n_stable", "n_labile")}
 
@@ -94,6 +95,22 @@ def _assert_same(now, pinned, where="pins"):
 
 def test_the_pinned_numbers_are_reproduced_bit_for_bit(x64):
     _assert_same(json.loads(json.dumps(numbers())), json.loads(PINS.read_text()))
+
+
+def test_a_pull_whose_fractured_members_leave_it_keeps_the_pinned_numbers(x64):
+    """The default pull, in which a member leaves once its fracture is confirmed, gives
+    the pinned stretch's fracture strains and every pinned record up to each member's
+    confirmation, bit for bit."""
+    pinned = json.loads(PINS.read_text())["stretch"]
+    model = ng.make_model(3, 4, loading="velocity")
+    params = ng.Params(P=0.8, speed=5e-3).astype(jnp.float64)
+    _, rec, _ = run_stretch(model, _batch(model, params), params, Stretch(max_strain=0.2),
+                            snapshot_member=None)
+    np.testing.assert_array_equal(rec["fracture_strain"], pinned["fracture_strain"])
+    for name in ("stress", "drag_stress", "n_stable", "n_labile"):
+        for m, n in enumerate(rec["pulled_records"]):
+            np.testing.assert_array_equal(rec[name][m, :n], np.asarray(pinned[name])[m, :n],
+                                          f"{name} of member {m}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Constant-velocity stretch: small-strain modulus against a linear solve; fracture strain."""
 
+import dataclasses
 import math
 import re
 
@@ -10,7 +11,12 @@ import scipy.sparse.linalg as spla
 
 import nanogel_jax as ng
 from nanogel_jax.params import LSM_A
-from nanogel_jax.scenes.stretch import Stretch, fracture_strain, run_stretch
+from nanogel_jax.scenes.stretch import (
+    Stretch,
+    confirmation_record,
+    fracture_strain,
+    run_stretch,
+)
 
 
 def _springs(model, state, params):
@@ -112,6 +118,114 @@ def test_fracture_strain_from_records():
     out = fracture_strain(strain, fr, confirm_strain=0.02)
     np.testing.assert_allclose(out[0], 0.04)
     assert np.isnan(out[1]) and np.isnan(out[2])
+
+
+def test_a_fracture_is_confirmed_at_the_first_record_that_gives_its_strain():
+    """The record at which a member leaves the pull is the first from which its fracture
+    strain, read from the records so far, is a number: random disconnection sequences."""
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        n = 14
+        strain = np.cumsum(rng.uniform(0.001, 0.01, (1, n)), axis=1)
+        fr = rng.random((1, n)) < rng.uniform(0.2, 0.9)
+        k = confirmation_record(strain, fr, 0.02)[0]
+        so_far = [fracture_strain(strain[:, :j + 1], fr[:, :j + 1], 0.02)[0] for j in range(n)]
+        finite = np.flatnonzero(np.isfinite(so_far))
+        assert k == (finite[0] if finite.size else -1)
+        if k >= 0:  # its records frozen after k give the same fracture strain
+            frozen = np.where(np.arange(n) > k, strain[0, k], strain[0])[None]
+            fr_frozen = np.where(np.arange(n) > k, fr[0, k], fr[0])[None]
+            assert fracture_strain(frozen, fr_frozen, 0.02)[0] == so_far[k]
+
+
+def _half_cut(model, params):
+    """Four prepared 2x3 realisations, the first two cut through (they fracture at once),
+    the last two whole (they outlast a short pull)."""
+    import jax
+    from test_scenes_fracture import _batch, _cut_column
+
+    state = _batch(model, params, [0, 1, 2, 3])
+    cut = _cut_column(model, state, column=0)
+    return jax.tree_util.tree_map(lambda c, w: np.concatenate([np.asarray(c)[:2],
+                                                               np.asarray(w)[2:]]), cut, state)
+
+
+def test_a_fractured_realisation_leaves_the_pull_with_the_numbers_it_had(monkeypatch):
+    """Once its fracture is confirmed a member leaves the pull and the batch shrinks
+    (B = 4 -> 2); every record up to its confirmation, and every record of the members
+    still pulled, is bit for bit that of the pull that keeps every member
+    (``keep_fractured``); its later records repeat the confirming one."""
+    from nanogel_jax import simulate
+
+    model = ng.make_model(2, 3, loading="velocity", reform=False)
+    params = ng.Params(P=jnp_f([1.0, 0.8, 1.0, 0.8]), speed=1e-2)
+    state = _half_cut(model, params)
+    config = Stretch(max_strain=0.06, record_strain=0.002, chunk_records=3,
+                     confirm_strain=0.006)
+    sizes, run = [], simulate.run
+
+    def counted(model, state, params, n, **kw):
+        sizes.append(int(np.shape(state.step)[0]))
+        return run(model, state, params, n, **kw)
+
+    monkeypatch.setattr(simulate, "run", counted)
+    _, left, _ = run_stretch(model, state, params, config, snapshot_member=None)
+    assert sizes[0] == 4 and sizes[-1] == 2 and sorted(sizes, reverse=True) == sizes
+    sizes.clear()
+    _, kept, _ = run_stretch(model, state, params,
+                             dataclasses.replace(config, keep_fractured=True),
+                             snapshot_member=None)
+    assert set(sizes) == {4}
+    np.testing.assert_array_equal(left["fracture_strain"], kept["fracture_strain"])
+    assert np.all(np.isfinite(left["fracture_strain"][:2]))
+    assert np.all(np.isnan(left["fracture_strain"][2:]))
+    n_rec = left["strain"].shape[1]
+    assert kept["strain"].shape[1] == n_rec
+    pulled = left["pulled_records"]
+    assert np.all(pulled[:2] < 6) and np.all(pulled[2:] == n_rec)
+    k = confirmation_record(kept["strain"], kept["fractured"], config.confirm_strain)
+    np.testing.assert_array_equal(pulled[:2], k[:2] + 1)
+    from nanogel_jax.scenes.stretch import RECORDED
+
+    for name in RECORDED:
+        for m in range(4):
+            np.testing.assert_array_equal(left[name][m, :pulled[m]], kept[name][m, :pulled[m]],
+                                          f"{name} of member {m}")
+            np.testing.assert_array_equal(left[name][m, pulled[m]:],
+                                          np.repeat(left[name][m, pulled[m] - 1:pulled[m]],
+                                                    n_rec - pulled[m], axis=0))
+
+
+def test_a_pull_resumed_after_its_batch_shrank_has_the_same_numbers(tmp_path):
+    """The checkpoint of a compacted pull (its rows and their members) resumes it with
+    the records of the uninterrupted pull, bit for bit."""
+    from nanogel_jax.scenes.stretch import load_checkpoint, save_checkpoint
+
+    model = ng.make_model(2, 3, loading="velocity", reform=False)
+    params = ng.Params(P=jnp_f([1.0, 0.8, 1.0, 0.8]), speed=1e-2)
+    state = _half_cut(model, params)
+    config = Stretch(max_strain=0.06, record_strain=0.002, chunk_records=3,
+                     confirm_strain=0.006)
+    written = []
+
+    def on_chunk(state, records, done, rows):
+        path = tmp_path / f"checkpoint{len(written)}.npz"
+        save_checkpoint(path, model, state, records, done, rows)
+        written.append((path, len(rows)))
+
+    _, whole, _ = run_stretch(model, state, params, config, snapshot_member=None,
+                              on_chunk=on_chunk)
+    path = next(p for p, n in written if n == 2)  # after the batch shrank to two rows
+    resumed_state, *start = load_checkpoint(path, model, state.positions.dtype)
+    _, resumed, _ = run_stretch(model, resumed_state, params, config, snapshot_member=None,
+                                start=start)
+    assert whole.keys() == resumed.keys()
+    for name, r in whole.items():
+        np.testing.assert_array_equal(r, resumed[name], name)
+
+
+def jnp_f(values):
+    return np.asarray(values, np.float32)
 
 
 class _Bar:

@@ -131,8 +131,8 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
         start = None
         wall0 = 0.0
 
-    def on_chunk(state, parts, done):
-        save_checkpoint(folder / CHECKPOINT, model, state, parts, done)
+    def on_chunk(state, records, done, rows):
+        save_checkpoint(folder / CHECKPOINT, model, state, records, done, rows)
         io.write_json(folder / "wall.json", {"wall_s": wall0 + time.perf_counter() - t0})
 
     state = _prepared(exp) if start is None else start[0]

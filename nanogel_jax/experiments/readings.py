@@ -6,8 +6,8 @@ and the checkpoints of unfinished pulls are committed):
 
 * ``validation``: the fast setting (explicit Euler, :math:`\Delta t = 0.04\tau`, float32)
   against the default (RK4, :math:`\Delta t = 0.01\tau`) on 8x10 samples at
-  V = 3e-4 and 1.67e-4 d/tau, 8 paired seeds, P = 0.8 and 1 (the default pull at
-  1.67e-4 to strain 0.25 only, past the all-stable fracture). Criteria: the 95% interval
+  V = 3e-4, 1.67e-4 and 1e-4 d/tau, 8 paired seeds, P = 0.8 and 1 (the default pull at
+  1.67e-4 to strain 0.25 only and at 1e-4 to 0.2, past the all-stable fracture). Criteria: the 95% interval
   of the relative difference of the mean fracture strain (paired by seed, at the common
   end strain) inside +-5%, and the mean stress below the yield strain within 2% of the
   peak stress (:func:`validation_table`).
@@ -42,7 +42,9 @@ PLANS = ("headline", "validation")
 
 FAST = {"integrator": "euler", "dt": 0.04}
 DEFAULT = {"integrator": "rk4", "dt": 0.01}
-VALIDATION_SPEEDS = (3e-4, 1.67e-4)
+VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
+# the default's pull at the slower speeds stops past the all-stable fracture (cost)
+DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
 
 
 def _tag(setting):
@@ -56,8 +58,7 @@ def plans() -> dict:
     validation = {}
     for setting in (FAST, DEFAULT):
         for v in VALIDATION_SPEEDS:
-            # the default at the slowest speed stops past the all-stable fracture (cost)
-            end = 0.25 if setting is DEFAULT and v == min(VALIDATION_SPEEDS) else 0.45
+            end = DEFAULT_END_STRAIN.get(v, 0.45) if setting is DEFAULT else 0.45
             validation[f"8x10_V{v:g}_{_tag(setting)}"] = PairedPull(
                 8, 10, v, max_strain=end, **setting)
     headline = {}
@@ -142,6 +143,8 @@ def validation_table(folder: Path) -> list[dict]:
     decide it (:func:`fracture_verdict`, :func:`stress_verdict`). Each row also gives
     the claim-3 statistic (paired difference P = 0.8 minus P = 1) under both settings.
     """
+    from ..scenes.stretch import summarise
+
     rows = []
     for v in VALIDATION_SPEEDS:
         fast, ref = (folder / f"8x10_V{v:g}_{_tag(s)}" for s in (FAST, DEFAULT))
@@ -149,7 +152,8 @@ def validation_table(folder: Path) -> list[dict]:
             continue
         rf, rr = io.read_json(fast / io.RESULT), io.read_json(ref / io.RESULT)
         with np.load(fast / "records.npz") as a, np.load(ref / "records.npz") as b:
-            sa, sb, ea, eb = a["stress"], b["stress"], a["strain"], b["strain"]
+            ra, rb = ({k: x[k] for k in x.files} for x in (a, b))
+        sa, sb, ea, eb = ra["stress"], rb["stress"], ra["strain"], rb["strain"]
         n_seeds = len(rf["experiment"]["seeds"])
         claim_end = float(min(ea[:, -1].max(), eb[:, -1].max()))
         claim = [_paired_at(r, claim_end) for r in (rf, rr)]
@@ -160,7 +164,8 @@ def validation_table(folder: Path) -> list[dict]:
             rel, ci, n = _relative_difference(eps_f, eps_r)
             y = float(np.nanmin(rr["per_P"][f"{P:g}"]["yield_strain"]))
             m = min(sa.shape[1], sb.shape[1])
-            below = np.asarray(ea)[sl, :m].mean(axis=0) < y
+            # the strain of each record over the members still pulled there
+            below = summarise({k: v[sl] for k, v in ra.items()})["strain"][:m] < y
             s_verdict, stress_err, stress_z = stress_verdict(sa[sl, :m], sb[sl, :m], below)
             f_verdict = fracture_verdict(ci)
             rows.append({"V": v, "P": P, "n_paired": n, "compared_to_strain": end,
@@ -232,6 +237,8 @@ def stretch_claims(result: dict, records: dict) -> dict:
     * ``peak_ratio``: mean paired ratio of the peak stresses, P = 0.8 over P = 1;
     * ``drag_share``: drag at the peak over the peak stress, per P.
     """
+    from ..scenes.stretch import summarise
+
     n = len(result["experiment"]["seeds"])
     strain = np.asarray(records["strain"], float)
     stress = np.asarray(records["stress"], float)
@@ -239,12 +246,15 @@ def stretch_claims(result: dict, records: dict) -> dict:
     pd = result["paired"]
     out = {"later": {"mean": pd["mean"], "sem": pd["sem"], "z": pd["z"],
                      "positive": pd["positive"], "n": pd["n"]}}
-    mean_strain = strain[b].mean(axis=0)
-    y = float(min(mean_strain[stress[a].mean(axis=0).argmax()],
-                  mean_strain[stress[b].mean(axis=0).argmax()]))
+    # mean curves over the members still pulled at each record
+    mean_a, mean_b = (summarise({k: np.asarray(v)[m] for k, v in records.items()})
+                      for m in (a, b))
+    mean_strain = mean_b["strain"]
+    y = float(min(mean_strain[mean_a["stress_mean"].argmax()],
+                  mean_strain[mean_b["stress_mean"].argmax()]))
     below = mean_strain < y
-    peak_1 = float(stress[b].mean(axis=0).max())
-    gap = np.abs(stress[a].mean(axis=0) - stress[b].mean(axis=0))
+    peak_1 = float(mean_b["stress_mean"].max())
+    gap = np.abs(mean_a["stress_mean"] - mean_b["stress_mean"])
     out["coincide"] = {"yield_strain": y, "max_gap_over_peak":
                        float(gap[below].max() / peak_1) if below.any() else float("nan")}
     eps_b = np.asarray(result["per_P"]["0.8"]["fracture_strain"], float)

@@ -119,7 +119,7 @@ def stretch_config(args):
 
     try:
         return Stretch(max_strain=args.max_strain, record_strain=args.record_strain,
-                       confirm_strain=args.confirm_strain,
+                       confirm_strain=args.confirm_strain, keep_fractured=args.keep_fractured,
                        chunk_records=getattr(args, "frame_every", Stretch.chunk_records))
     except ValueError as exc:
         message = str(exc).replace("chunk_records", "frame_every")
@@ -170,6 +170,8 @@ def _stretch_options(p: argparse.ArgumentParser) -> None:
         f = config_field(Stretch, name)
         g.add_argument("--" + name.replace("_", "-"), type=type(f.default), default=f.default,
                        help=f.metadata["help"])
+    g.add_argument("--keep-fractured", action="store_true",
+                   help=config_field(Stretch, "keep_fractured").metadata["help"])
     _preset_option(g, "pull")
 
 

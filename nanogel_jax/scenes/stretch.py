@@ -25,8 +25,17 @@ the detached piece relaxing to zero (no load path remains, only its stored strai
 :math:`\varepsilon_b` is therefore the strain of the first record from which on the left
 edge stays disconnected from the right edge until the end of the pull, confirmed by
 ``confirm_strain`` of further pull (cavities bridged by reforming labile bonds can
-reconnect the sample, so a first disconnection is not final). A batch stops once every
-member is confirmed.
+reconnect the sample, so a first disconnection is not final).
+
+A realisation whose fracture is confirmed leaves the pull (:func:`confirmation_record`):
+its records after the one that confirmed it repeat that record (``pulled_records`` says
+how many it was pulled for), and once few enough are left the batch is compacted to the
+next of the sizes :math:`B, B/2, B/4, \dots` (``distributed.compaction_sizes``), so a
+fractured realisation stops costing work. Every record and fracture strain of a member
+is that of the member pulled alone, whatever its batchmates and chunk length. The pull
+ends once every member has left it, or at ``max_strain``. ``keep_fractured`` keeps every
+member in the pull until all are confirmed (its records past the fracture then show the
+recoil of the detached piece); the records up to each confirmation are the same.
 """
 
 from __future__ import annotations
@@ -66,7 +75,12 @@ class Stretch:
         5, "records per compiled call (progress and early-stop granularity)")
     confirm_strain: float = option_field(
         0.01, "strain over which a sample must stay disconnected for its fracture to count "
-        "(and before the batch may stop)")
+        "(it then leaves the pull)")
+    keep_fractured: bool = option_field(
+        False, "keep pulling every realisation until all have fractured (records past a "
+        "fracture then show the recoil of the detached piece; by default a fractured "
+        "realisation leaves the pull and its later records repeat the one that confirmed "
+        "it)")
 
     def __post_init__(self):
         """Refuse values that cannot give a fracture strain: non-finite or not > 0, no
@@ -75,6 +89,9 @@ class Stretch:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v}")
+        if not isinstance(self.keep_fractured, bool):
+            raise ValueError(f"keep_fractured must be True or False, got "
+                             f"{self.keep_fractured!r}")
         if not (isinstance(self.chunk_records, int) and self.chunk_records >= 1):
             raise ValueError(f"chunk_records must be an integer >= 1, got {self.chunk_records}")
         if self.record_strain > self.max_strain:
@@ -122,6 +139,49 @@ def fracture_strain(strain, fractured, confirm_strain: float):
     return out
 
 
+def confirmation_record(strain, fractured, confirm_strain: float) -> np.ndarray:
+    r"""``(B,)`` index of the record at which each realisation's fracture is first
+    confirmed (-1: not yet): the first record ``k`` at which the member has been
+    disconnected since record ``f`` (that run's first record) and
+    :math:`\varepsilon_k - \varepsilon_f \ge` ``confirm_strain``. Its fracture strain is
+    then :math:`\varepsilon_f`, :func:`fracture_strain` of its records up to ``k``."""
+    strain, fractured = np.atleast_2d(strain), np.atleast_2d(fractured).astype(bool)
+    out = np.full(strain.shape[0], -1)
+    for b in range(strain.shape[0]):
+        f = 0
+        for k in range(strain.shape[1]):
+            if not fractured[b, k]:
+                f = k + 1
+            elif strain[b, k] - strain[b, f] >= confirm_strain:
+                out[b] = k
+                break
+    return out
+
+
+def _freeze(records: dict, stopped_at: np.ndarray) -> None:
+    """Records of a member after the one that confirmed its fracture repeat that one."""
+    for m in np.flatnonzero(stopped_at >= 0):
+        k = stopped_at[m]
+        for r in records.values():
+            r[m, k + 1:] = r[m, k]
+
+
+def _leave(rows: np.ndarray, stopped_at: np.ndarray) -> np.ndarray:
+    """``rows`` with -1 for every member whose fracture is confirmed."""
+    return np.where((rows >= 0) & (stopped_at[np.maximum(rows, 0)] < 0), rows, -1)
+
+
+def _row_params(params: Params, source: np.ndarray, n_members: int) -> Params:
+    """``params`` of the members ``source`` (one per row of the running batch): every
+    leaf with a member axis is taken at those rows."""
+    import jax
+
+    def take(x):
+        return np.asarray(x)[source] if np.ndim(x) and np.shape(x)[0] == n_members else x
+
+    return jax.tree_util.tree_map(take, params)
+
+
 def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch(),
                 progress=False, snapshot_member: int | None = 0, start=None, on_chunk=None):
     """Pull a batch of prepared realisations at ``params.speed`` until all have fractured.
@@ -129,22 +189,27 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
     Args:
         model: a model with ``loading="velocity"``.
         state: prepared batch (``prepare``), stacked along a leading axis.
-        params: scalar parameters (``speed`` > 0).
+        params: scalar parameters (``speed`` > 0); a leaf may hold one value per member.
         config: the :class:`Stretch` configuration.
         progress: ``True`` for a tqdm bar over chunks, or a tqdm instance to update.
-
-        snapshot_member: keep this member's state at every chunk end (for snapshots).
-        start: ``(records, steps done)`` of an interrupted pull whose ``state`` this is
-            (its checkpoint), to continue it with the numbers of an uninterrupted pull.
-        on_chunk: ``on_chunk(state, records, steps done)`` after every chunk (to write a
-            checkpoint); ``records`` is the list of per-chunk record dicts so far.
+        snapshot_member: keep this member's state at every chunk end while it is pulled
+            (for snapshots; the last is that of the chunk that confirmed its fracture).
+        start: ``(records, steps done, rows)`` of an interrupted pull whose ``state``
+            (its checkpoint, :func:`load_checkpoint`) this is, to continue it with the
+            numbers of an uninterrupted pull.
+        on_chunk: ``on_chunk(state, records, steps done, rows)`` after every chunk (to
+            write a checkpoint): ``records`` maps each name of :data:`RECORDED` to
+            ``(B, n)`` so far, ``rows`` is the member pulled in each row of the running
+            ``state`` in that chunk (-1: a padding row, or one whose member had left).
 
     Returns:
         ``(state, records, snapshots)``: records maps each name of :data:`RECORDED` to
-        ``(B, n)`` and ``"fracture_strain"`` to ``(B,)``; snapshots is a list of
-        ``(number of records so far, state of the member)``.
+        ``(B, n)``, ``"fracture_strain"`` to ``(B,)`` and ``"pulled_records"`` to
+        ``(B,)`` (the records each member was pulled for; the later ones repeat its
+        last); snapshots is a list of ``(number of records so far, state of the
+        member)``.
     """
-    from .. import simulate
+    from .. import distributed, simulate
     from ..state import member
 
     if model.loading != "velocity":
@@ -163,47 +228,95 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         from tqdm.auto import tqdm
 
         bar = tqdm(total=total, unit="step", desc=f"stretch V={speed:g}")
-    parts: list[dict] = [] if start is None else list(start[0])
+    records: dict[str, np.ndarray] = {}
+    rows = np.arange(int(np.shape(state.step)[0]))  # the member pulled in each row
+    done = 0
+    if start is not None:  # the running batch may have fewer rows than members
+        records = {k: np.array(v) for k, v in start[0].items()}
+        done = int(start[1])
+        rows = np.asarray(start[2]) if len(start) > 2 else rows
+    n_members = len(records["strain"]) if records else len(rows)
+    stopped_at = np.full(n_members, -1)
+    if start is not None and not config.keep_fractured:
+        stopped_at = confirmation_record(records["strain"], records["fractured"],
+                                         config.confirm_strain)
+        rows = _leave(rows, stopped_at)
+    sizes = distributed.compaction_sizes(n_members, distributed.n_local_devices())
     snapshots = []
-    done = 0 if start is None else int(start[1])
     if bar:
         bar.update(done)
     while done < total:
+        live = np.flatnonzero(rows >= 0)
+        if live.size == 0:  # resumed from the checkpoint of the last chunk
+            break
+        # compact: the pulled rows, padded with copies of the first
+        compacted = distributed.compact(rows, live, sizes, pad=live[0])
+        if compacted is not None:
+            keep, rows = compacted
+            state = _take(state, keep)
+        source = np.where(rows >= 0, rows, rows[rows >= 0][0])
+        p = params if np.array_equal(source, np.arange(n_members)) else _row_params(
+            params, source, n_members)
         n = min(chunk, total - done)
-        state, traj = simulate.run(model, state, params, n, record_every=rec,
+        state, traj = simulate.run(model, state, p, n, record_every=rec,
                                    observables=RECORDED, progress=bar or False)
-        parts.append(traj.records)
+        real = rows >= 0
+        for k, r in traj.records.items():
+            part = np.zeros((n_members,) + r.shape[1:], r.dtype)
+            part[rows[real]] = r[real]
+            records[k] = part if k not in records else np.concatenate([records[k], part], 1)
         done += n
+        if config.keep_fractured:
+            finished = bool(np.all(np.isfinite(fracture_strain(
+                records["strain"], records["fractured"], config.confirm_strain))))
+        else:
+            pulled = stopped_at < 0
+            stopped_at[pulled] = confirmation_record(
+                records["strain"][pulled], records["fractured"][pulled], config.confirm_strain)
+            _freeze(records, stopped_at)
+            finished = bool(np.all(stopped_at >= 0))
         if on_chunk is not None:
-            on_chunk(state, parts, done)
-        if snapshot_member is not None:
-            snapshots.append((done // rec, member(state, snapshot_member)))
-        records = {k: np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
-        eps_b = fracture_strain(records["strain"], records["fractured"], config.confirm_strain)
-        if np.all(np.isfinite(eps_b)):
+            on_chunk(state, records, done, rows)
+        if snapshot_member is not None and np.any(rows == snapshot_member):
+            snapshots.append((done // rec, member(state, int(np.flatnonzero(
+                rows == snapshot_member)[0]))))
+        rows = _leave(rows, stopped_at)
+        if finished:
             if bar:  # all fractured: the rest of the pull counts as done
                 bar.update(total - done)
             break
     if progress is True:
         bar.close()
-    records = {k: np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
+    n_rec = records["strain"].shape[1]
+    pulled = np.where(stopped_at >= 0, stopped_at + 1, n_rec)
+    # the records end with the last member's confirmation (the rest of its chunk repeats)
+    records = {k: r[:, :int(pulled.max())] for k, r in records.items()}
     records["fracture_strain"] = fracture_strain(records["strain"], records["fractured"],
                                                  config.confirm_strain)
+    records["pulled_records"] = pulled
     return state, records, snapshots
 
 
-def save_checkpoint(path, model: Model, state, parts: list[dict], done: int) -> None:
-    """Write a pull's checkpoint: the batch state after ``done`` steps and its records
-    so far (``parts`` as :func:`run_stretch` passes them to ``on_chunk``)."""
+def _take(state, rows):
+    """Rows ``rows`` of a batch, on the host (the next run lays them over the devices)."""
+    import jax
+
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], state)
+
+
+def save_checkpoint(path, model: Model, state, records: dict, done: int, rows) -> None:
+    """Write a pull's checkpoint: the running batch after ``done`` steps, its records so
+    far and the member of each of its rows (as :func:`run_stretch` passes them to
+    ``on_chunk``)."""
     from .. import checkpoint, io
 
-    records = {f"rec_{k}": np.concatenate([p[k] for p in parts], axis=1) for k in RECORDED}
-    io.write_npz(path, done=done, **checkpoint.state_arrays(model, state), **records)
+    io.write_npz(path, done=done, rows=np.asarray(rows), **checkpoint.state_arrays(model, state),
+                 **{f"rec_{k}": records[k] for k in RECORDED})
 
 
 def load_checkpoint(path, model: Model, dtype):
-    """``(state, records, steps done)`` of a checkpoint of :func:`save_checkpoint`; the
-    last two are :func:`run_stretch`'s ``start``."""
+    """``(state, records, steps done, rows)`` of a checkpoint of :func:`save_checkpoint`;
+    the last three are :func:`run_stretch`'s ``start``."""
     from .. import checkpoint
     from ..model import init_state
 
@@ -212,21 +325,31 @@ def load_checkpoint(path, model: Model, dtype):
     if "header" not in arrays:  # a checkpoint of the first format: float32 leaves only
         arrays["header"] = checkpoint.state_arrays(model, init_state(model, 0))["header"]
     state = checkpoint.state_from_arrays(arrays, model, dtype, source=str(path))
-    return state, [{k: arrays[f"rec_{k}"] for k in RECORDED}], int(arrays["done"])
+    records = {k: arrays[f"rec_{k}"] for k in RECORDED}
+    # a checkpoint written before members left the pull: every row its own member
+    rows = arrays.get("rows", np.arange(len(records["strain"])))
+    return state, records, int(arrays["done"]), rows
 
 
 def summarise(records) -> dict:
-    """Mean and spread over realisations of one batch (arrays over the record axis)."""
+    """Mean and spread over realisations of one batch (arrays over the record axis): at
+    every record over the members still pulled there (``n_pulled``; all of them where
+    ``records`` has no ``pulled_records``)."""
     eps_b = records["fracture_strain"]
     ok = np.isfinite(eps_b)
     n = int(ok.sum())
+    shape = np.shape(records["strain"])
+    pulled = np.asarray(records.get("pulled_records", np.full(shape[0], shape[1])))
+    mask = np.arange(shape[1])[None, :] < pulled[:, None]
+    count = mask.sum(axis=0)
 
     def band(name):
-        x = np.asarray(records[name], float)
-        std = x.std(axis=0, ddof=1) if x.shape[0] > 1 else np.zeros(x.shape[1])
-        return x.mean(axis=0), std
+        x = np.where(mask, np.asarray(records[name], float), 0.0)
+        mean = x.sum(axis=0) / count
+        var = np.where(mask, (x - mean) ** 2, 0.0).sum(axis=0) / np.maximum(count - 1, 1)
+        return mean, np.where(count > 1, np.sqrt(var), 0.0)
 
-    out = {"strain": np.asarray(records["strain"], float).mean(axis=0)}
+    out = {"strain": band("strain")[0], "n_pulled": count}
     for name, key in (("stress", "stress_mean"), ("drag_stress", "drag_stress_mean"),
                       ("n_total", "n_total_mean"), ("n_stable", "n_stable_mean"),
                       ("n_labile", "n_labile_mean"), ("stable_fraction", "P_of_strain"),

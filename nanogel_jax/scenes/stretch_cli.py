@@ -76,16 +76,17 @@ def stretch_command(args) -> int:
             before = {P: member(state, m) for P, m in zip(group, first)}
             start, snaps = None, {P: [] for P in group}
             if ckpt.exists():
-                state, parts, done = load_checkpoint(ckpt, model, state.positions.dtype)
-                start = (parts, done)
-                snaps = _load_frames(frames, model, group, done // rec_every,
+                state, *start = load_checkpoint(ckpt, model, state.positions.dtype)
+                snaps = _load_frames(frames, model, group, start[1] // rec_every,
                                      state.positions.dtype)
 
-            def on_chunk(state, parts, done):
-                for P, m in zip(group, first):
-                    snaps[P].append((done // rec_every, member(state, m)))
+            def on_chunk(state, records, done, rows):
+                for P, m in zip(group, first):  # while it is pulled
+                    if np.any(rows == m):
+                        row = int(np.flatnonzero(rows == m)[0])
+                        snaps[P].append((done // rec_every, member(state, row)))
                 _save_frames(frames, model, snaps)
-                save_checkpoint(ckpt, model, state, parts, done)
+                save_checkpoint(ckpt, model, state, records, done, rows)
 
             _, rec, _ = run_stretch(model, state, p, config, progress=bar,
                                     snapshot_member=None, start=start, on_chunk=on_chunk)
@@ -119,6 +120,11 @@ def stretch_command(args) -> int:
                                       "stress is zero for good), confirmed over "
                                       f"{config.confirm_strain} strain; null: not fractured "
                                       "by max_strain",
+        "fractured_realisations": "pulled until all had fractured (keep_fractured)"
+                                  if config.keep_fractured else
+                                  "leave the pull once their fracture is confirmed; the mean "
+                                  "curves at each record are over those still pulled there "
+                                  "(n_pulled)",
         "speed": float(speed), "record_every_steps": config.record_every(
             model, float(params.speed), float(params.dt)),
         "per_P": {f"{P:g}": _jsonable_summary(s) for P, s in summaries.items()},
@@ -183,7 +189,7 @@ def _pictures(args, model, folder, P, seed, rec, snaps, before):
     from .. import plotting, trajectory
 
     _stretch_snapshots(model, rec, snaps, before, folder / f"snapshots_P{P:g}.png", seed)
-    frames, info = _frames(rec, snaps, before, seed)
+    frames, info = _frames(model, snaps, before, seed)
     if args.trajectory:
         trajectory.write(folder / f"trajectory_P{P:g}.{args.trajectory_format}", frames, info)
     if args.movie:
@@ -191,27 +197,34 @@ def _pictures(args, model, folder, P, seed, rec, snaps, before):
                                        for i in info], folder / f"movie_P{P:g}.gif")
 
 
+def _frame_strain(model, frame) -> float:
+    """The strain of a frame, read from its positions (a frame taken at the end of the
+    chunk in which the member left the pull lies past its last record)."""
+    from ..observables import strain
+
+    return float(strain(model, frame, None))
+
+
 def _stretch_snapshots(model, rec, snaps, before, path, seed):
-    """Member 0 before the pull, at the chunk end nearest the stress peak, and at the end."""
+    """Member 0 before the pull, at the chunk end nearest the stress peak, and at the end
+    of its pull."""
     from .. import plotting
 
     i_peak = int(np.argmax(rec["stress"][0]))
     during = min(snaps, key=lambda s: abs(s[0] - 1 - i_peak))
     after = snaps[-1]
-    strain = rec["strain"][0]
     fig = plotting.snapshots_figure(model, [before, during[1], after[1]], [
         f"seed {seed}: before the pull",
-        f"near the stress peak, strain {strain[during[0] - 1]:.3f}",
-        f"end, strain {strain[after[0] - 1]:.3f}"])
+        f"near the stress peak, strain {_frame_strain(model, during[1]):.3f}",
+        f"end, strain {_frame_strain(model, after[1]):.3f}"])
     plotting.save(fig, path)
 
 
-def _frames(rec, snaps, before, seed):
+def _frames(model, snaps, before, seed):
     """Member 0 before the pull and at every chunk end, with the frames' strain and seed."""
-    strain = rec["strain"][0]
     return ([before] + [s for _, s in snaps],
-            [{"strain": 0.0, "seed": seed}] + [{"strain": float(strain[n - 1]), "seed": seed}
-                                               for n, _ in snaps])
+            [{"strain": 0.0, "seed": seed}] + [{"strain": _frame_strain(model, s), "seed": seed}
+                                               for _, s in snaps])
 
 
 def _check_writer(fmt: str) -> None:

@@ -221,8 +221,8 @@ def register(sub) -> None:
                    help="write its frames as an animated GIF, movie_P<P>.gif")
     g.add_argument("--frame-every", type=int, default=Stretch.chunk_records,
                    help="records between frames (the pull runs in chunks of this many "
-                   "records: also the granularity of its progress and of its stop once "
-                   "all have fractured; the numbers of every record do not depend on it)")
+                   "records: also the granularity of its progress and of a fractured "
+                   "realisation leaving it; the numbers of every record do not depend on it)")
     p.set_defaults(func=stretch_command, speed=DEFAULT_SPEED)
 
     for name, func in (("creep", creep_command), ("weibull", weibull_command)):

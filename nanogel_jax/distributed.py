@@ -52,32 +52,6 @@ def sharding_for(batch: int) -> NamedSharding | None:
                          PartitionSpec(BATCH_MESH_AXIS))
 
 
-def compaction_sizes(batch: int, n_dev: int) -> list[int]:
-    r"""The fixed sizes a batch of ``batch`` members shrinks to as its members finish:
-    :math:`B, B/2, B/4, \dots`, each rounded up to a multiple of the ``n_dev`` devices
-    (so a compacted batch compiles at most :math:`\log_2 B` more programs)."""
-    sizes, b = [], batch
-    while True:
-        b_dev = n_dev * math.ceil(b / n_dev)
-        if not sizes or b_dev < sizes[-1]:
-            sizes.append(b_dev)
-        if b_dev <= n_dev:
-            return sizes
-        b = b // 2
-
-
-def compact(rows: np.ndarray, live: np.ndarray, sizes: list[int], pad: int):
-    """``(keep, rows)`` of a batch whose rows ``live`` (indices) are still running: the
-    smallest of ``sizes`` that holds them, filled up with row ``pad``, and the member of
-    each kept row (``rows`` gives the member of each row now; -1 for the filling).
-    ``None`` when no size smaller than the batch holds them."""
-    size = next(s for s in reversed(sizes) if s >= live.size)
-    if size >= len(rows):
-        return None
-    keep = np.concatenate([live, np.full(size - live.size, pad)])
-    return keep, np.where(np.arange(size) < live.size, rows[keep], -1)
-
-
 def shard_batch(tree, sharding: NamedSharding | None):
     """Place every leaf with a leading batch axis on ``sharding``; scalars are replicated.
 

@@ -15,10 +15,11 @@ not a recompilation). :func:`run_ensemble` then
    call; with ``stop`` a member freezes when its stop observable first holds and a
    block is skipped once all have);
 3. every ``compact_every`` steps drops the finished members on the host and goes on
-   with the unfinished ones padded to the next of a few fixed sizes
-   :math:`B, B/2, B/4, \dots` (so finished members stop costing work, with at most
-   :math:`\log_2 B` extra compilations). A frozen member's observables no longer
-   change, so its remaining records repeat its last one, as they would unfrozen;
+   with the unfinished ones filled up to the next of a few fixed sizes
+   :math:`B, B/2, B/4, \dots` (:mod:`nanogel_jax.shrink`: finished members stop
+   costing work, with at most :math:`\log_2 B` extra compilations). A frozen member's
+   observables no longer change, so its remaining records repeat its last one, as they
+   would unfrozen;
 4. streams each finished chunk to the run folder (``io.sweep_part``), so an
    interrupted run resumes at the first unfinished chunk with bit-identical numbers;
 5. gathers the shares of all processes (process 0 writes the folder).
@@ -182,53 +183,40 @@ class EnsembleResult:
         return (self.stop_step >= 0).reshape((-1,) + (1,) * (ndim - 1))
 
 
-def _take_rows(tree, rows, sharding):
-    rows = np.asarray(rows)
-    return distributed.shard_batch(
-        jax.tree_util.tree_map(lambda x: np.asarray(x)[rows] if np.ndim(x) else x, tree),
-        sharding)
-
-
 def _run_chunk(model, params, chunk: Members, *, n_steps, record_every, names, stop,
-               n_equilibrate, notch, compact_every, dtype, sharding, n_dev) -> dict:
-    """Prepare and load one chunk; returns ``records``, ``stop_step`` per member row."""
+               n_equilibrate, notch, compact_every, dtype, sharding) -> dict:
+    """Prepare and load one chunk; returns ``records``, ``stop_step`` per member row.
+
+    The stopped members leave the batch every ``compact_every`` steps
+    (:func:`~nanogel_jax.shrink.run_shrinking`); their remaining records repeat their
+    last one, as a frozen member's would."""
+    from .shrink import run_shrinking
+
     B = len(chunk)
     state = stack_states([init_state(model, int(s), dtype) for s in chunk.seeds])
     p = batched_params(params, chunk.values, state.positions.dtype)
     state, p = distributed.shard_batch(state, sharding), distributed.shard_batch(p, sharding)
     state = prepare(model, state, p, n_equilibrate=n_equilibrate, notch=notch)
-    n_rec = n_steps // record_every
-    out: dict[str, np.ndarray] = {}
-    written = np.zeros(B, int)
     stop_step = np.full(B, -1, np.int64)
-    rows = np.arange(B)  # member of each row of the running batch
-    sizes = distributed.compaction_sizes(B, n_dev)
-    done = 0
-    while done < n_steps:
-        n = min(compact_every, n_steps - done)
-        state, traj = simulate.run(model, state, p, n, record_every=record_every,
-                                   observables=names, stop=stop)
-        k0, real = done // record_every, rows >= 0
-        for name, r in traj.records.items():
-            if name not in out:
-                out[name] = np.zeros((B, n_rec) + r.shape[2:], r.dtype)
-            out[name][rows[real], k0:k0 + r.shape[1]] = r[real]
-        written[rows[real]] = k0 + traj.records[names[0]].shape[1] if names else 0
+
+    def leave(state, records, done, rows, left):
+        real = rows >= 0
         stop_step[rows[real]] = np.asarray(state.stop_step)[real]
-        done += n
-        stopped = np.asarray(state.stopped)
-        live = np.flatnonzero(real & ~stopped)
-        if stop is None or live.size == 0:
-            break
-        # compact: live rows, padded with a frozen (stopped) row
-        compacted = distributed.compact(rows, live, sizes, pad=int(np.argmax(stopped)))
-        if compacted is not None:
-            keep, rows = compacted
-            state, p = _take_rows(state, keep, sharding), _take_rows(p, keep, sharding)
-    for name, r in out.items():  # frozen members: their records stay at the last one
-        for m in np.flatnonzero(written < n_rec):
-            r[m, written[m]:] = r[m, written[m] - 1]
-    return {"records": out, "stop_step": stop_step}
+        if stop is None:
+            return left
+        left = left.copy()
+        stopped = rows[real & np.asarray(state.stopped)]
+        left[stopped] = np.where(left[stopped] < 0, done // record_every - 1, left[stopped])
+        return left
+
+    _, records, _, _ = run_shrinking(
+        model, state, p, n_steps, record_every=record_every, chunk_steps=compact_every,
+        observables=names, leave=leave, stop=stop)
+    n_rec = n_steps // record_every
+    for name, r in records.items():  # all stopped early: the rest repeats the last record
+        records[name] = np.concatenate(
+            [r, np.repeat(r[:, -1:], n_rec - r.shape[1], axis=1)], axis=1)
+    return {"records": records, "stop_step": stop_step}
 
 
 def _check_positive_int(name, value, allow_none=True):
@@ -372,8 +360,7 @@ def run_ensemble(
         def compute(chunk=chunk):
             res = _run_chunk(model, params, chunk, n_steps=n_steps, record_every=record_every,
                              names=names, stop=stop, n_equilibrate=n_equilibrate, notch=notch,
-                             compact_every=compact_every, dtype=dtype, sharding=sharding,
-                             n_dev=n_dev)
+                             compact_every=compact_every, dtype=dtype, sharding=sharding)
             return {"stop_step": res["stop_step"],
                     **{f"record_{k}": v for k, v in res["records"].items()}}
 

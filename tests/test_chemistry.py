@@ -123,7 +123,9 @@ def test_any_reading_reproduces_pinned_numbers(x64):
     params = ng.Params(P=0.8, speed=5e-3).astype(jnp.float64)
     st = ng.stack_states([ng.init_state(model, s, jnp.float64) for s in seeds])
     st = prepare(model, st, params)
-    _, rec, _ = run_stretch(model, st, params, Stretch(max_strain=0.3), snapshot_member=None)
+    # the reference pulled every member until all had fractured
+    _, rec, _ = run_stretch(model, st, params, Stretch(max_strain=0.3, keep_fractured=True),
+                            snapshot_member=None)
     for k in ("fracture_strain", "n_total", "n_stable", "n_labile", "stress"):
         np.testing.assert_array_equal(np.asarray(rec[k]), np.asarray(ref["stretch"][k]), k)
 

@@ -132,6 +132,20 @@ def test_sweep_values_reach_each_member_without_recompiling(scene):
     np.testing.assert_array_equal(r.records["strain"][unloaded], r2.records["strain"][unloaded])
 
 
+def test_without_a_stop_every_member_runs_every_step(scene):
+    """Records in chunks of compact_every are those of one run over all the steps."""
+    model, params = scene
+    r = _run(scene, seeds=[0, 1], stop=None, compact_every=2 * EVERY)
+    state = ng.stack_states([ng.init_state(model, s) for s in (0, 1)])
+    state = ng.prepare(model, state, params, n_equilibrate=N_EQ)
+    _, traj = simulate.run(model, state, params, N_STEPS, record_every=EVERY,
+                           observables=OBS)
+    assert r.records["strain"].shape == (2, N_STEPS // EVERY)
+    for k in OBS:
+        np.testing.assert_array_equal(r.records[k], traj.records[k])
+    assert np.all(np.diff(r.records["strain"], axis=1) != 0)  # loaded to the last record
+
+
 @pytest.mark.slow
 def test_compaction_drops_finished_members_without_changing_them(scene, monkeypatch):
     # four loads fracture at different times, so the batch shrinks 4 -> 2 -> 1

@@ -59,7 +59,7 @@ for k in range(4):  # device k holds members 2k, 2k+1
     ref = ensemble._run_chunk(
         model, params, who.take(np.arange(2 * k, 2 * k + 2)), n_steps=600,
         record_every=50, names=KW["observables"], stop="fractured", n_equilibrate=20,
-        notch=None, compact_every=600, dtype=None, sharding=None, n_dev=1)
+        notch=None, compact_every=600, dtype=None, sharding=None)
     np.testing.assert_array_equal(ref["stop_step"], sharded.stop_step[2 * k:2 * k + 2])
     for name in KW["observables"]:
         np.testing.assert_array_equal(ref["records"][name],

@@ -7,10 +7,10 @@ and the checkpoints of unfinished pulls are committed):
 * ``validation``: the fast setting (explicit Euler, :math:`\Delta t = 0.04\tau`, float32)
   against the default (RK4, :math:`\Delta t = 0.01\tau`) on 8x10 samples at
   V = 3e-4, 1.67e-4 and 1e-4 d/tau, 8 paired seeds, P = 0.8 and 1 (the default pull at
-  1.67e-4 to strain 0.25 only and at 1e-4 to 0.2, past the all-stable fracture). Criteria: the 95% interval
-  of the relative difference of the mean fracture strain (paired by seed, at the common
-  end strain) inside +-5%, and the mean stress below the yield strain within 2% of the
-  peak stress (:func:`validation_table`).
+  1.67e-4 to strain 0.25 only and at 1e-4 to 0.2, past the all-stable fracture).
+  Criteria: the 95% interval of the relative difference of the mean fracture strain
+  (paired by seed, at the common end strain) inside +-5%, and the mean stress below the
+  yield strain within 2% of the peak stress (:func:`validation_table`).
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4

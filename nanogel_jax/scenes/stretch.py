@@ -30,7 +30,7 @@ reconnect the sample, so a first disconnection is not final).
 A realisation whose fracture is confirmed leaves the pull (:func:`confirmation_record`):
 its records after the one that confirmed it repeat that record (``pulled_records`` says
 how many it was pulled for), and once few enough are left the batch is compacted to the
-next of the sizes :math:`B, B/2, B/4, \dots` (``distributed.compaction_sizes``), so a
+next of the sizes :math:`B, B/2, B/4, \dots` (:mod:`nanogel_jax.shrink`), so a
 fractured realisation stops costing work. Every record and fracture strain of a member
 is that of the member pulled alone, whatever its batchmates and chunk length. The pull
 ends once every member has left it, or at ``max_strain``. ``keep_fractured`` keeps every
@@ -158,30 +158,6 @@ def confirmation_record(strain, fractured, confirm_strain: float) -> np.ndarray:
     return out
 
 
-def _freeze(records: dict, stopped_at: np.ndarray) -> None:
-    """Records of a member after the one that confirmed its fracture repeat that one."""
-    for m in np.flatnonzero(stopped_at >= 0):
-        k = stopped_at[m]
-        for r in records.values():
-            r[m, k + 1:] = r[m, k]
-
-
-def _leave(rows: np.ndarray, stopped_at: np.ndarray) -> np.ndarray:
-    """``rows`` with -1 for every member whose fracture is confirmed."""
-    return np.where((rows >= 0) & (stopped_at[np.maximum(rows, 0)] < 0), rows, -1)
-
-
-def _row_params(params: Params, source: np.ndarray, n_members: int) -> Params:
-    """``params`` of the members ``source`` (one per row of the running batch): every
-    leaf with a member axis is taken at those rows."""
-    import jax
-
-    def take(x):
-        return np.asarray(x)[source] if np.ndim(x) and np.shape(x)[0] == n_members else x
-
-    return jax.tree_util.tree_map(take, params)
-
-
 def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch(),
                 progress=False, snapshot_member: int | None = 0, start=None, on_chunk=None):
     """Pull a batch of prepared realisations at ``params.speed`` until all have fractured.
@@ -209,7 +185,7 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         last); snapshots is a list of ``(number of records so far, state of the
         member)``.
     """
-    from .. import distributed, simulate
+    from ..shrink import run_shrinking
     from ..state import member
 
     if model.loading != "velocity":
@@ -222,86 +198,52 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         raise ValueError("run_stretch takes a batch of realisations (ng.stack_states)")
     rec = config.record_every(model, speed, dt)
     total = config.max_steps(model, speed, dt)
-    chunk = rec * config.chunk_records
     bar = progress
     if progress is True:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=total, unit="step", desc=f"stretch V={speed:g}")
-    records: dict[str, np.ndarray] = {}
-    rows = np.arange(int(np.shape(state.step)[0]))  # the member pulled in each row
-    done = 0
-    if start is not None:  # the running batch may have fewer rows than members
-        records = {k: np.array(v) for k, v in start[0].items()}
-        done = int(start[1])
-        rows = np.asarray(start[2]) if len(start) > 2 else rows
-    n_members = len(records["strain"]) if records else len(rows)
-    stopped_at = np.full(n_members, -1)
-    if start is not None and not config.keep_fractured:
-        stopped_at = confirmation_record(records["strain"], records["fractured"],
-                                         config.confirm_strain)
-        rows = _leave(rows, stopped_at)
-    sizes = distributed.compaction_sizes(n_members, distributed.n_local_devices())
+    if start is not None and len(start) == 2:  # a pull of a batch of its own members
+        start = (*start, np.arange(len(start[0]["strain"])))
+
+    def leave(state, records, done, rows, left):
+        if config.keep_fractured:  # all at once, when the last fracture is confirmed
+            n = records["strain"].shape[1]
+            return np.full_like(left, n - 1) if np.all(np.isfinite(fracture_strain(
+                records["strain"], records["fractured"], config.confirm_strain))) else left
+        running = left < 0
+        left = left.copy()
+        left[running] = confirmation_record(records["strain"][running],
+                                            records["fractured"][running],
+                                            config.confirm_strain)
+        return left
+
     snapshots = []
-    if bar:
-        bar.update(done)
-    while done < total:
-        live = np.flatnonzero(rows >= 0)
-        if live.size == 0:  # resumed from the checkpoint of the last chunk
-            break
-        # compact: the pulled rows, padded with copies of the first
-        compacted = distributed.compact(rows, live, sizes, pad=live[0])
-        if compacted is not None:
-            keep, rows = compacted
-            state = _take(state, keep)
-        source = np.where(rows >= 0, rows, rows[rows >= 0][0])
-        p = params if np.array_equal(source, np.arange(n_members)) else _row_params(
-            params, source, n_members)
-        n = min(chunk, total - done)
-        state, traj = simulate.run(model, state, p, n, record_every=rec,
-                                   observables=RECORDED, progress=bar or False)
-        real = rows >= 0
-        for k, r in traj.records.items():
-            part = np.zeros((n_members,) + r.shape[1:], r.dtype)
-            part[rows[real]] = r[real]
-            records[k] = part if k not in records else np.concatenate([records[k], part], 1)
-        done += n
-        if config.keep_fractured:
-            finished = bool(np.all(np.isfinite(fracture_strain(
-                records["strain"], records["fractured"], config.confirm_strain))))
-        else:
-            pulled = stopped_at < 0
-            stopped_at[pulled] = confirmation_record(
-                records["strain"][pulled], records["fractured"][pulled], config.confirm_strain)
-            _freeze(records, stopped_at)
-            finished = bool(np.all(stopped_at >= 0))
+
+    def chunk_done(state, records, done, rows):
         if on_chunk is not None:
             on_chunk(state, records, done, rows)
         if snapshot_member is not None and np.any(rows == snapshot_member):
             snapshots.append((done // rec, member(state, int(np.flatnonzero(
                 rows == snapshot_member)[0]))))
-        rows = _leave(rows, stopped_at)
-        if finished:
-            if bar:  # all fractured: the rest of the pull counts as done
-                bar.update(total - done)
-            break
-    if progress is True:
-        bar.close()
-    n_rec = records["strain"].shape[1]
-    pulled = np.where(stopped_at >= 0, stopped_at + 1, n_rec)
+
+    if bar and start is not None:
+        bar.update(int(start[1]))
+    state, records, left, done = run_shrinking(
+        model, state, params, total, record_every=rec,
+        chunk_steps=rec * config.chunk_records, observables=RECORDED, leave=leave,
+        start=start, on_chunk=chunk_done, progress=bar)
+    if bar:  # all fractured before max_strain: the rest of the pull counts as done
+        bar.update(total - done)
+        if progress is True:
+            bar.close()
+    pulled = np.where(left >= 0, left + 1, records["strain"].shape[1])
     # the records end with the last member's confirmation (the rest of its chunk repeats)
     records = {k: r[:, :int(pulled.max())] for k, r in records.items()}
     records["fracture_strain"] = fracture_strain(records["strain"], records["fractured"],
                                                  config.confirm_strain)
     records["pulled_records"] = pulled
     return state, records, snapshots
-
-
-def _take(state, rows):
-    """Rows ``rows`` of a batch, on the host (the next run lays them over the devices)."""
-    import jax
-
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], state)
 
 
 def save_checkpoint(path, model: Model, state, records: dict, done: int, rows) -> None:

@@ -1,0 +1,54 @@
+"""The sizes a batch shrinks to and the rows it keeps (nanogel_jax/shrink.py); the runs
+through it are tested in test_scenes_stretch.py and test_ensemble.py."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from nanogel_jax.shrink import compact, compaction_sizes, member_params, repeat_after
+
+
+@settings(max_examples=200, deadline=None)
+@given(batch=st.integers(1, 300), n_dev=st.integers(1, 8))
+def test_sizes_halve_down_to_the_devices_in_multiples_of_them(batch, n_dev):
+    sizes = compaction_sizes(batch, n_dev)
+    assert sizes[0] >= batch and sizes[0] - batch < n_dev
+    assert all(s % n_dev == 0 for s in sizes)
+    assert np.all(np.diff(sizes) < 0)
+    assert sizes[-1] == n_dev
+    assert len(sizes) - 1 <= int(np.ceil(np.log2(batch)))  # at most log2 B more programs
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data(), batch=st.integers(1, 64), n_dev=st.integers(1, 4))
+def test_compaction_keeps_every_running_row_in_the_smallest_size(data, batch, n_dev):
+    sizes = compaction_sizes(batch, n_dev)
+    rows = np.arange(sizes[0])
+    rows[batch:] = -1
+    running = data.draw(st.lists(st.integers(0, batch - 1), min_size=1, unique=True))
+    live = np.sort(np.asarray(running))
+    out = compact(rows, live, sizes, pad=int(live[0]))
+    fits = [s for s in sizes if s >= live.size]
+    if min(fits) >= len(rows):
+        assert out is None
+        return
+    keep, kept = out
+    assert len(keep) == min(fits)
+    np.testing.assert_array_equal(kept[:live.size], rows[live])  # the members, in order
+    assert np.all(kept[live.size:] == -1)  # the filling holds no member
+    assert np.all(keep[live.size:] == live[0])
+
+
+def test_member_params_take_only_leaves_with_a_member_axis():
+    from nanogel_jax import Params
+
+    p = Params(P=np.array([0.5, 0.6, 0.7]), stress=0.2)
+    q = member_params(p, np.array([2, 0]), 3)
+    np.testing.assert_array_equal(q.P, [0.7, 0.5])
+    assert float(q.stress) == 0.2
+
+
+def test_records_after_a_members_last_repeat_it():
+    records = {"x": np.arange(12.0).reshape(3, 4)}
+    repeat_after(records, np.array([1, -1, 3]))
+    np.testing.assert_array_equal(records["x"], [[0, 1, 1, 1], [4, 5, 6, 7], [8, 9, 10, 11]])

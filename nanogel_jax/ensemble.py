@@ -16,7 +16,7 @@ not a recompilation). :func:`run_ensemble` then
    block is skipped once all have);
 3. every ``compact_every`` steps drops the finished members on the host and goes on
    with the unfinished ones filled up to the next of a few fixed sizes
-   :math:`B, B/2, B/4, \dots` (:mod:`nanogel_jax.shrink`: finished members stop
+   :math:`B, B/2, B/4, \dots` (:mod:`nanogel_jax.sweep`: finished members stop
    costing work, with at most :math:`\log_2 B` extra compilations). A frozen member's
    observables no longer change, so its remaining records repeat its last one, as they
    would unfrozen;
@@ -188,9 +188,9 @@ def _run_chunk(model, params, chunk: Members, *, n_steps, record_every, names, s
     """Prepare and load one chunk; returns ``records``, ``stop_step`` per member row.
 
     The stopped members leave the batch every ``compact_every`` steps
-    (:func:`~nanogel_jax.shrink.run_shrinking`); their remaining records repeat their
+    (:func:`nanogel_jax.sweep.run`); their remaining records repeat their
     last one, as a frozen member's would."""
-    from .shrink import run_shrinking
+    from . import sweep
 
     B = len(chunk)
     state = stack_states([init_state(model, int(s), dtype) for s in chunk.seeds])
@@ -199,17 +199,17 @@ def _run_chunk(model, params, chunk: Members, *, n_steps, record_every, names, s
     state = prepare(model, state, p, n_equilibrate=n_equilibrate, notch=notch)
     stop_step = np.full(B, -1, np.int64)
 
-    def leave(state, records, done, rows, left):
+    def leave(state, records, count, rows, left):
         real = rows >= 0
         stop_step[rows[real]] = np.asarray(state.stop_step)[real]
         if stop is None:
             return left
         left = left.copy()
         stopped = rows[real & np.asarray(state.stopped)]
-        left[stopped] = np.where(left[stopped] < 0, done // record_every - 1, left[stopped])
+        left[stopped] = np.where(left[stopped] < 0, count[stopped] - 1, left[stopped])
         return left
 
-    _, records, _, _ = run_shrinking(
+    _, records, _, _ = sweep.run(
         model, state, p, n_steps, record_every=record_every, chunk_steps=compact_every,
         observables=names, leave=leave, stop=stop)
     n_rec = n_steps // record_every

@@ -14,6 +14,10 @@ The realisations of a sweep (every P, stress and seed of a constant-stress desig
    finished and its row takes the next waiting member; once none waits, the row holds
    a frozen copy of a finished member.
 
+The loop is :func:`nanogel_jax.sweep.run` (the stretch's and the ensemble's), the
+refill its ``enter``; the batch keeps its size to the end (``shrink=False``: a smaller
+batch would compile another program for the last few chunks).
+
 Every chunk has the batch's shape, so a sweep compiles one loading program whatever
 its points, seeds and stresses, and a finished member stops costing work as soon as a
 waiting one takes its row (a batch per point instead would run its fractured members
@@ -42,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import capacity, io, simulate
+from . import capacity, io, sweep
 from .model import Model
 from .params import Params
 
@@ -163,50 +167,58 @@ def stream(
     if not waiting:
         return Finished(**done)
     first = [next_prepared() for _ in range(min(B, len(waiting) + len(pool)))]
-    rows_member = np.asarray([m for m, _, _ in first] + [-1] * (B - len(first)))
+    rows = np.asarray([m for m, _, _ in first] + [-1] * (B - len(first)))
     for m, _, key in first:
         done["digest"][m] = key
     state = jax.tree_util.tree_map(lambda *r: np.stack(r), *(
         [row for _, row, _ in first] + [first[0][1]] * (B - len(first))))
-    state = state.replace(stopped=np.where(rows_member >= 0, state.stopped, True))
-    ran = np.zeros(B, np.int64)
-    while np.any(rows_member >= 0):
-        live = rows_member >= 0
-        p = member_params(np.where(live, rows_member, rows_member[live][0]))
-        state, _ = simulate.run(model, state, p, chunk_steps, record_every=record_every,
-                                stop=stop)
-        ran += chunk_steps
-        over = live & (np.asarray(state.stopped) | (ran >= n_steps))
-        if not np.any(over):  # the batch stays on the device
-            if progress:
-                progress.update(int(live.sum()) * chunk_steps)
-            continue
-        host = _writable(state)
-        members = rows_member[over]
-        done["stopped"][members] = host.stopped[over]
-        done["stop_step"][members] = host.stop_step[over]
+
+    def leave(state, records, count, rows, left):
+        real = rows >= 0
+        ran = count[np.maximum(rows, 0)] * record_every
+        over = real & (np.asarray(state.stopped) | (ran >= n_steps))
+        if progress:
+            progress.update(int(real.sum()) * chunk_steps + int(np.sum(n_steps - ran[over])))
+        if not np.any(over):
+            return left
+        members = rows[over]
+        stopped, stop_step = np.asarray(state.stopped)[over], np.asarray(state.stop_step)[over]
+        done["stopped"][members], done["stop_step"][members] = stopped, stop_step
         if out is not None:
+            nonlocal n_parts
             io.save_part(out, f"{PART_PREFIX}{n_parts:05d}", {
-                "member": members, "stopped": host.stopped[over],
-                "stop_step": host.stop_step[over],
+                "member": members, "stopped": stopped, "stop_step": stop_step,
                 "digest": np.asarray([done["digest"][m] for m in members])})
             n_parts += 1
-        if progress:
-            progress.update(int(live.sum()) * chunk_steps
-                            + int(np.sum(n_steps - ran[over])))
-        rows_member = np.where(over, -1, rows_member)
-        for r in np.flatnonzero(over):
-            if not (waiting or pool):
-                host.stopped[r] = True
-                continue
-            m, row, key = next_prepared()
-            caps = capacity.capacities(host)
-            row = capacity.fit_capacities(model, row, caps)
-            if capacity.capacities(row) != caps:  # the newcomer's table grew further
-                host = _writable(capacity.fit_capacities(model, host,
-                                                         capacity.capacities(row)))
-            _set_row(host, r, jax.tree_util.tree_map(np.asarray, row))
-            rows_member[r], ran[r] = m, 0
-            done["digest"][m] = key
-        state = host
+        left = left.copy()
+        left[members] = count[members] - 1
+        return left
+
+    def enter(state, rows):
+        """Waiting members into the rows whose member finished; once none waits, those
+        rows frozen (read by no one, they run on another member's parameters)."""
+        empty = np.flatnonzero(rows < 0)
+        if empty.size and (waiting or pool):
+            state, rows = _writable(state), rows.copy()
+            for r in empty[:len(waiting) + len(pool)]:
+                m, row, key = next_prepared()
+                caps = capacity.capacities(state)
+                row = capacity.fit_capacities(model, row, caps)
+                if capacity.capacities(row) != caps:  # the newcomer's table grew further
+                    state = _writable(capacity.fit_capacities(model, state,
+                                                              capacity.capacities(row)))
+                _set_row(state, r, jax.tree_util.tree_map(np.asarray, row))
+                rows[r] = m
+                done["digest"][m] = key
+        idle = (rows < 0) & ~np.asarray(state.stopped)
+        if np.any(idle):
+            state = _writable(state)
+            state.stopped[idle] = True
+        return state, rows, bool(waiting or pool)
+
+    # per-member values, on the host (no conversion program compiled per sweep size)
+    sweep.run(model, state, params.replace(**{k: np.asarray(v, np.dtype(dtype)) for k, v in
+                                              values.items()}),
+              n_steps, record_every=record_every, chunk_steps=chunk_steps, stop=stop,
+              leave=leave, n_members=n, rows=rows, enter=enter, shrink=False)
     return Finished(**done)

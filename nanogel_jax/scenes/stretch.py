@@ -30,7 +30,7 @@ reconnect the sample, so a first disconnection is not final).
 A realisation whose fracture is confirmed leaves the pull (:func:`confirmation_record`):
 its records after the one that confirmed it repeat that record (``pulled_records`` says
 how many it was pulled for), and once few enough are left the batch is compacted to the
-next of the sizes :math:`B, B/2, B/4, \dots` (:mod:`nanogel_jax.shrink`), so a
+next of the sizes :math:`B, B/2, B/4, \dots` (:mod:`nanogel_jax.sweep`), so a
 fractured realisation stops costing work. Every record and fracture strain of a member
 is that of the member pulled alone, whatever its batchmates and chunk length. The pull
 ends once every member has left it, or at ``max_strain``. ``keep_fractured`` keeps every
@@ -185,7 +185,7 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
         last); snapshots is a list of ``(number of records so far, state of the
         member)``.
     """
-    from ..shrink import run_shrinking
+    from .. import sweep
     from ..state import member
 
     if model.loading != "velocity":
@@ -206,7 +206,7 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
     if start is not None and len(start) == 2:  # a pull of a batch of its own members
         start = (*start, np.arange(len(start[0]["strain"])))
 
-    def leave(state, records, done, rows, left):
+    def leave(state, records, count, rows, left):
         if config.keep_fractured:  # all at once, when the last fracture is confirmed
             n = records["strain"].shape[1]
             return np.full_like(left, n - 1) if np.all(np.isfinite(fracture_strain(
@@ -229,7 +229,7 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
 
     if bar and start is not None:
         bar.update(int(start[1]))
-    state, records, left, done = run_shrinking(
+    state, records, left, done = sweep.run(
         model, state, params, total, record_every=rec,
         chunk_steps=rec * config.chunk_records, observables=RECORDED, leave=leave,
         start=start, on_chunk=chunk_done, progress=bar)

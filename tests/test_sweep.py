@@ -1,11 +1,11 @@
-"""The sizes a batch shrinks to and the rows it keeps (nanogel_jax/shrink.py); the runs
+"""The sizes a batch shrinks to and the rows it keeps (nanogel_jax/sweep.py); the runs
 through it are tested in test_scenes_stretch.py and test_ensemble.py."""
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nanogel_jax.shrink import compact, compaction_sizes, member_params, repeat_after
+from nanogel_jax.sweep import compact, compaction_sizes, member_params, repeat_after
 
 
 @settings(max_examples=200, deadline=None)

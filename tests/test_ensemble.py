@@ -164,7 +164,7 @@ def test_compaction_drops_finished_members_without_changing_them(scene, monkeypa
     assert np.sum(full.stop_step >= 0) >= 3  # enough fractures for the batch to shrink
     np.testing.assert_array_equal(full.stop_step, compacted.stop_step)
     for k in OBS:
-        np.testing.assert_allclose(compacted.records[k], full.records[k], rtol=1e-5)
+        np.testing.assert_array_equal(compacted.records[k], full.records[k])  # bit for bit
     # frozen members repeat their value at the stop
     done = full.stop_step >= 0
     k_stop = full.stop_step[done] // EVERY - 1

@@ -52,3 +52,39 @@ def test_records_after_a_members_last_repeat_it():
     records = {"x": np.arange(12.0).reshape(3, 4)}
     repeat_after(records, np.array([1, -1, 3]))
     np.testing.assert_array_equal(records["x"], [[0, 1, 1, 1], [4, 5, 6, 7], [8, 9, 10, 11]])
+
+
+def test_members_entering_later_record_on_their_own_clock():
+    """Four members through a batch of two: the two that enter when the first two have
+    finished record their own steps, the numbers of the four run as one batch."""
+    import jax
+
+    import nanogel_jax as ng
+    from nanogel_jax import simulate, sweep
+
+    model = ng.make_model(3, 4, loading="velocity")
+    params = ng.Params(speed=5e-3)
+    every = ng.prepare(model, ng.stack_states([ng.init_state(model, s) for s in range(4)]),
+                       params, n_equilibrate=10)
+    _, whole = simulate.run(model, every, params, 200, record_every=50,
+                            observables=("strain", "n_total"))
+    waiting = [2, 3]
+
+    def enter(state, rows):
+        if np.any(rows < 0) and waiting:
+            state = jax.tree_util.tree_map(np.array, state)
+            for r in np.flatnonzero(rows < 0):
+                m = waiting.pop(0)
+                for x, v in zip(jax.tree_util.tree_leaves(state),
+                                jax.tree_util.tree_leaves(every), strict=True):
+                    x[r] = np.asarray(v)[m]
+                rows = np.where(np.arange(len(rows)) == r, m, rows)
+        return state, rows, bool(waiting)
+
+    first = jax.tree_util.tree_map(lambda x: np.asarray(x)[:2], every)
+    _, records, left, _ = sweep.run(model, first, params, 200, record_every=50,
+                                    chunk_steps=100, observables=("strain", "n_total"),
+                                    n_members=4, enter=enter)
+    np.testing.assert_array_equal(left, [3, 3, 3, 3])  # each ran its own 200 steps
+    for k in ("strain", "n_total"):
+        np.testing.assert_array_equal(records[k], np.asarray(whole.records[k]))

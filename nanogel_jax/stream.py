@@ -69,10 +69,6 @@ def chunk_length(n_steps: int, record_every: int, most_records: int) -> int:
     return k * record_every
 
 
-def _rows(tree, rows):
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], tree)
-
-
 def _writable(tree):
     """A host copy of ``tree`` whose arrays rows can be written into."""
     return jax.tree_util.tree_map(np.array, tree)
@@ -160,7 +156,7 @@ def stream(
             keys = digest(prepared)
             host = jax.tree_util.tree_map(np.asarray, prepared)
             take = min(B, len(waiting))
-            pool.extend((int(block[r]), _rows(host, r), keys[r]) for r in range(take))
+            pool.extend((int(block[r]), sweep.take_rows(host, r), keys[r]) for r in range(take))
             del waiting[:take]
         return pool.pop(0)
 

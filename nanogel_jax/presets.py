@@ -22,7 +22,7 @@ PRESETS = {"default": {"integrator": "rk4", "dt": 0.01},
 
 FAST_VALIDATION = (
     "fast preset (Euler dt = 0.04, float32; preparation with RK4 dt = 0.01): within 1% of "
-    "RK4 on 5x10 at 2e-3 d/tau; on 8x10 at 3e-4 and 1.67e-4 d/tau the all-stable "
+    "RK4 on 5x10 at 2e-3 d/tau; on 8x10 at 3e-4, 1.67e-4 and 1e-4 d/tau the all-stable "
     "fracture strain within 0.3% and the stress below yield within 1.0% of RK4, the "
     "healing (P = 0.8) pulls consistent within the resolution of 8 paired seeds; on "
     "12x15 at 1e-3 d/tau the all-stable fracture strain within 0.3% and its stress below "

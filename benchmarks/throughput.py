@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 import numpy_baseline  # noqa: E402
 
 import nanogel_jax as ng  # noqa: E402
-from nanogel_jax import potentials, simulate  # noqa: E402
+from nanogel_jax import candidates, potentials, simulate  # noqa: E402
 from nanogel_jax.model import make_step  # noqa: E402
 from nanogel_jax.potentials import take  # noqa: E402
 
@@ -90,9 +90,12 @@ def scan_time(model, state, params, body_model=None, every=1, n=500, reps=5):
 
 
 def force_eval_time(model, state, params, n=2000, reps=5):
-    """Seconds per evaluation of the vector field (carry-dependent input, so not hoisted)."""
+    """Seconds per evaluation of the vector field over the force list the step sums over
+    (carry-dependent input, so not hoisted)."""
+    forcing = candidates.force_table(state.bonds)
+
     def body(x, _):
-        return x + 1e-9 * model.vector_field(0.0, x, (state.bonds, params)), None
+        return x + 1e-9 * model.vector_field(0.0, x, (forcing, params)), None
 
     f = jax.jit(lambda x: jax.lax.scan(body, x, None, length=n)[0])
     return best_of(lambda: jax.block_until_ready(f(state.positions)), reps,
@@ -102,8 +105,9 @@ def force_eval_time(model, state, params, n=2000, reps=5):
 def floor_time(model, state, params, n=2000, reps=5):
     """Seconds per force evaluation of the bare pattern: the same gathers of the slot
     ends, one multiply-add of pair arithmetic, and the same per-node sums (incident
-    gathers), plus the dense intra shifts; no cut-off, no masks, no potential."""
-    b = state.bonds
+    gathers), plus the dense intra shifts; no cut-off, no masks, no potential; over the
+    force list the step sums over."""
+    b = candidates.force_table(state.bonds)
     M = b.incident_capacity
 
     def body(x, _):

@@ -10,10 +10,14 @@ which keeps the set exact) from a jax-md neighbour list of unit centres (allocat
 once on the host, updated under ``jit``): units whose centres are closer than
 :math:`2 \cdot 1.25\Delta + r_c + \text{skin}` contribute their 36 perimeter pairs.
 
+The forces are summed over a shorter list of the slots that exert one (connected or
+once bonded; :func:`force_lists`, :func:`force_table`), rebuilt with the incident lists
+and whenever a step's events change which slots exert one (:func:`relist_if_changed`).
+
 Overflows (more candidates than free slots, more slots at a node than its incident
-capacity, a unit with more neighbours than the list holds) set error bits in the
-state; the driver grows the capacity on the host and retries. Nothing is dropped
-silently.
+capacity, a unit with more neighbours than the list holds, more force-exerting slots
+than the force list holds) set error bits in the state; the driver grows the capacity
+on the host and retries. Nothing is dropped silently.
 """
 
 from __future__ import annotations
@@ -27,7 +31,13 @@ from jax_md import partition, space
 
 from . import potentials
 from .lattice import N_PERIM, Topology
-from .state import INCIDENT_OVERFLOW, NEIGHBOUR_OVERFLOW, SLOT_OVERFLOW, BondTable
+from .state import (
+    FORCE_LIST_OVERFLOW,
+    INCIDENT_OVERFLOW,
+    NEIGHBOUR_OVERFLOW,
+    SLOT_OVERFLOW,
+    BondTable,
+)
 
 # A perimeter node is assumed within UNIT_RADIUS of its centre when finding unit pairs.
 UNIT_RADIUS = 1.25
@@ -114,8 +124,12 @@ def table_from_pairs(
     capacity: int,
     incident_capacity: int,
     dtype,
+    force_capacity: int | None = None,
+    force_incident_capacity: int | None = None,
 ) -> BondTable:
-    """Slot table holding ``bonded_pairs`` (connected, labile) then the other candidates."""
+    """Slot table holding ``bonded_pairs`` (connected, labile) then the other candidates,
+    with a force list of ``force_capacity`` entries and ``force_incident_capacity``
+    entries per node (``None``: none, the table is used whole)."""
     bonded = {tuple(p) for p in bonded_pairs.tolist()}
     extra = np.array([p for p in candidate_pairs.tolist() if tuple(p) not in bonded], int)
     pairs = np.concatenate([bonded_pairs.reshape(-1, 2), extra.reshape(-1, 2)]).astype(np.int32)
@@ -133,7 +147,7 @@ def table_from_pairs(
     )
     if bool(overflow):
         raise ValueError(f"incident capacity {incident_capacity} too small for the sample")
-    return BondTable(
+    table = BondTable(
         i=jnp.asarray(i),
         j=jnp.asarray(j),
         occupied=jnp.asarray(occupied),
@@ -145,15 +159,111 @@ def table_from_pairs(
         rank_i=ri,
         rank_j=rj,
     )
+    if force_capacity is None:
+        return table
+    table, overflow = list_forces(table, force_capacity, force_incident_capacity)
+    if bool(overflow):
+        raise ValueError(f"force_capacity {force_capacity} or force_incident_capacity "
+                         f"{force_incident_capacity} too small for the sample's bonds")
+    return table
+
+
+def exerts_force(bonds: BondTable):
+    """Slots that can exert a force without excluded volume: occupied, and connected
+    (weight not 0) or once bonded (``potentials.slot_force`` is 0 for every other)."""
+    return bonds.occupied & (bonds.bonded | (bonds.weight != 0))
+
+
+def force_lists(i, j, listed, n_perimeter: int, capacity: int, incident_capacity: int):
+    """The force list of the slots ``listed`` (jit-able): ``(force_slot[F],
+    force_incident[Mf, Np], force_sign[Mf, Np], overflow)``.
+
+    ``force_slot`` holds the listed slots in ascending order (``C`` past the last), and
+    its incident lists are :func:`incident_lists` of the listed pairs, so every node
+    meets its listed slots in the order of its full incident list (its ``i`` ends, then
+    its ``j`` ends, each by slot index): the per-node sums of the forces add the same
+    non-zero terms in the same order, bit for bit.
+    """
+    C = i.shape[0]
+    slot = jnp.nonzero(listed, size=capacity, fill_value=C)[0].astype(jnp.int32)
+    held = slot < C
+    at = jnp.minimum(slot, C - 1)
+    fi, fj = jnp.where(held, i[at], 0), jnp.where(held, j[at], 0)
+    incident, sign, _, _, over = incident_lists(fi, fj, held, n_perimeter, incident_capacity)
+    return slot, incident, sign, over | (jnp.sum(listed) > capacity)
+
+
+def list_forces(bonds: BondTable, capacity: int | None = None,
+                incident_capacity: int | None = None):
+    """``bonds`` with its force list rebuilt from its slots (capacities: its own unless
+    given); returns ``(bonds, overflow)``. A table without a force list is returned
+    as it is."""
+    capacity = bonds.force_capacity if capacity is None else capacity
+    incident_capacity = (bonds.force_incident_capacity if incident_capacity is None
+                         else incident_capacity)
+    if capacity is None:
+        return bonds, jnp.array(False)
+    listed = exerts_force(bonds)
+    slot, incident, sign, over = force_lists(bonds.i, bonds.j, listed,
+                                             bonds.incident.shape[-1], capacity,
+                                             incident_capacity)
+    return bonds.replace(listed=listed, force_slot=slot, force_incident=incident,
+                         force_sign=sign.astype(bonds.weight.dtype)), over
+
+
+def relist_if_changed(bonds: BondTable, batch_axis: str | None = None):
+    """Rebuild the force list when the slots that exert a force are no longer those it
+    holds (a step's events bonded a pair for the first time; rare). Under ``vmap`` with
+    ``batch_axis`` the batch rebuilds when any member needs it (one branch; a list
+    rebuilt from the slots it holds is the same list). Returns ``(bonds, error_bits,
+    relisted)``, ``relisted`` a scalar shared by the batch."""
+    if bonds.force_slot is None:
+        return bonds, jnp.int32(0), jnp.array(False)
+    changed = jnp.any(exerts_force(bonds) != bonds.listed)
+    if batch_axis is not None:
+        changed = jax.lax.psum(changed.astype(jnp.int32), batch_axis) > 0
+
+    def relist(b):
+        b, over = list_forces(b)
+        return b, jnp.where(over, FORCE_LIST_OVERFLOW, 0).astype(jnp.int32)
+
+    bonds, err = jax.lax.cond(changed, relist, lambda b: (b, jnp.int32(0)), bonds)
+    return bonds, err, changed
+
+
+def force_table(bonds: BondTable) -> BondTable:
+    """The slots of the force list as a table of their own (``F`` slots, all listed):
+    what ``potentials.network_forces`` needs to give the forces of ``bonds`` without
+    excluded volume, bit for bit, over about half the slots and a few incident entries
+    per node. Its ranks are not kept (zeros). A table without a force list is returned
+    as it is."""
+    if bonds.force_slot is None:
+        return bonds
+    s = bonds.force_slot
+
+    def at(x, fill):
+        return potentials.take(jnp.concatenate([x, jnp.full(1, fill, x.dtype)]), s)
+
+    held = s < bonds.capacity
+    zeros = jnp.zeros(s.shape, jnp.int32)
+    return BondTable(
+        i=at(bonds.i, 0), j=at(bonds.j, 0), occupied=held, weight=at(bonds.weight, 0),
+        labile=at(bonds.labile, False), bonded=at(bonds.bonded, False),
+        incident=bonds.force_incident, incident_sign=bonds.force_sign, rank_i=zeros,
+        rank_j=zeros)
 
 
 def _with_incident(bonds: BondTable, occupied, **changes):
-    """``bonds`` with ``changes`` and incident lists rebuilt; returns ``(bonds, overflow)``."""
+    """``bonds`` with ``changes`` and incident lists and force list rebuilt; returns
+    ``(bonds, error_bits)``."""
     b = bonds.replace(occupied=occupied, **changes)
     M, Np = bonds.incident.shape
     incident, sign, rank_i, rank_j, overflow = incident_lists(b.i, b.j, occupied, Np, M)
-    return b.replace(incident=incident, incident_sign=sign.astype(bonds.incident_sign.dtype),
-                     rank_i=rank_i, rank_j=rank_j), overflow
+    b, force_over = list_forces(b.replace(
+        incident=incident, incident_sign=sign.astype(bonds.incident_sign.dtype),
+        rank_i=rank_i, rank_j=rank_j))
+    return b, (jnp.where(overflow, INCIDENT_OVERFLOW, 0)
+               | jnp.where(force_over, FORCE_LIST_OVERFLOW, 0))
 
 
 def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=None):
@@ -222,7 +332,7 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
 
     new_labile = jnp.ones(C, bool) if labile_of is None else labile_of(ci[src], cj[src])
 
-    new_bonds, inc_over = _with_incident(
+    new_bonds, list_err = _with_incident(
         bonds,
         occupied=put(keep, jnp.ones(C, bool)),
         i=put(jnp.where(keep, bonds.i, 0), ci[src]),
@@ -231,7 +341,7 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
         labile=put(jnp.where(keep, bonds.labile, False), new_labile),
         bonded=jnp.where(keep, bonds.bonded, False),
     )
-    err |= jnp.where(inc_over, INCIDENT_OVERFLOW, 0)
+    err |= list_err
     return new_bonds, neighbours, err.astype(jnp.int32)
 
 
@@ -354,6 +464,11 @@ __all__ = [
     "unit_neighbor_fn",
     "incident_lists",
     "table_from_pairs",
+    "exerts_force",
+    "force_lists",
+    "list_forces",
+    "relist_if_changed",
+    "force_table",
     "refresh",
     "refresh_if_moved",
     "moved_half_skin",

@@ -7,7 +7,8 @@ and a header: the format version, the package version, the sample (rows x cols) 
 the floating dtype. :func:`load_state` refuses, with a message naming what differs, a
 file of another format version, another sample or another precision than asked for;
 the static parts of the state (the neighbour-list functions) come from the model it is
-loaded for.
+loaded for. A file of format 1 (written before the bond table carried its force list)
+is read too: its force list is derived from its slots on loading.
 """
 
 from __future__ import annotations
@@ -19,11 +20,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import io
+from . import candidates, io
 from .model import Model, init_state
 from .state import NetworkState
 
-FORMAT = 1
+FORMAT = 2
+_FORCE_LIST = ("listed", "force_slot", "force_incident", "force_sign")
 
 
 def _header(model: Model, state: NetworkState, prepared: dict | None) -> dict:
@@ -55,9 +57,9 @@ def state_arrays(model: Model, state: NetworkState,
 def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"):
     """The state of :func:`state_arrays`' output (see :func:`load_state`)."""
     header = json.loads(str(arrays["header"]))
-    if header.get("format") != FORMAT:
+    if header.get("format") not in (1, FORMAT):
         raise ValueError(f"{source} has state format {header.get('format')!r}; this "
-                         f"version reads format {FORMAT}")
+                         f"version reads formats 1 and {FORMAT}")
     t = model.topology
     if header["sample"] != [t.rows, t.cols]:
         raise ValueError(f"{source} holds a {header['sample'][0]}x{header['sample'][1]} "
@@ -66,12 +68,39 @@ def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"
     if header["dtype"] != want:
         raise ValueError(f"{source} holds a {header['dtype']} state, {want} was asked for "
                          f"(enable x64 or pass dtype={header['dtype']!r})")
-    treedef = jax.tree_util.tree_structure(init_state(model, 0, want))
+    template = init_state(model, 0, want)
+    if header["format"] == 1:  # the same leaves without the force list
+        template = template.replace(bonds=template.bonds.replace(
+            **dict.fromkeys(_FORCE_LIST)))
+    treedef = jax.tree_util.tree_structure(template)
     n = treedef.num_leaves
     if header["leaves"] != n or any(f"leaf_{i}" not in arrays for i in range(n)):
         raise ValueError(f"{source} holds {header['leaves']} arrays, a state has {n}")
     leaves = [jnp.asarray(arrays[f"leaf_{i}"]) for i in range(n)]
-    return jax.tree_util.tree_unflatten(treedef, leaves)
+    state = jax.tree_util.tree_unflatten(treedef, leaves)
+    return _with_force_list(model, state) if header["format"] == 1 else state
+
+
+def _with_force_list(model: Model, state: NetworkState) -> NetworkState:
+    """``state`` (one realisation or a batch) with its force list derived from its slots,
+    in the model's capacities or larger where its slots need more."""
+    b = jax.tree_util.tree_map(np.asarray, state.bonds)
+    listed = candidates.exerts_force(b)
+    n_p = b.incident.shape[-1]
+    per_node = [np.bincount(np.concatenate([i[k], j[k]]), minlength=n_p).max(initial=0)
+                for i, j, k in zip(b.i.reshape(-1, b.i.shape[-1]),
+                                   b.j.reshape(-1, b.j.shape[-1]),
+                                   listed.reshape(-1, listed.shape[-1]), strict=True)]
+    F = min(b.i.shape[-1], max(model.force_capacity,
+                               64 * -(-int(listed.sum(-1).max(initial=0)) // 64)))
+    Mf = max(model.force_incident_capacity, int(max(per_node, default=0)))
+
+    def relist(bonds):
+        return candidates.list_forces(bonds, F, Mf)[0]
+
+    for _ in state.step.shape:
+        relist = jax.vmap(relist)
+    return state.replace(bonds=relist(state.bonds))
 
 
 def save_state(path: str | Path, model: Model, state: NetworkState,

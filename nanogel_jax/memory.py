@@ -1,14 +1,17 @@
 r"""Memory a sample or a batch will need, estimated before anything is built or compiled.
 
 A realisation's state holds, for ``C`` bond slots, ``N_p`` perimeter nodes with ``M``
-incident slots each, ``U`` units with ``K`` unit neighbours each, and float size ``f``:
+incident slots each, a force list of ``F`` entries with ``M_f`` per node, ``U`` units
+with ``K`` unit neighbours each, and float size ``f``:
 
 .. math::
 
-   B_\text{state} = C\,(19 + f) + N_p M\,(4 + f) + U\,(44 f + 4 K)
+   B_\text{state} = C\,(20 + f) + N_p M\,(4 + f) + 4F + N_p M_f\,(4 + f)
+                    + U\,(44 f + 4 K)
 
-(slot indices, masks, weights and ranks; incident lists and signs; positions, reference
-and refresh positions, and the unit neighbour list with its reference centres). A
+(slot indices, masks, weights and ranks; incident lists and signs; the force list and
+its incident lists; positions, reference and refresh positions, and the unit neighbour
+list with its reference centres). A
 compiled run keeps about :data:`COMPILED_PER_STATE` times that per realisation (the RK4
 stages, forces per slot and the kinetics' temporaries; measured on 4x5, 8x10 and 12x15 samples with
 ``ensemble.estimate_memory``: 9.9, 10.0, 10.2). Building the sample allocates the unit
@@ -44,10 +47,12 @@ def available_bytes() -> int | None:
 
 
 def state_bytes(n_slots: int, n_perimeter: int, incident: int, n_units: int,
-                unit_neighbours: int, itemsize: int = 4) -> int:
+                unit_neighbours: int, itemsize: int = 4, force_slots: int = 0,
+                force_incident: int = 0) -> int:
     """Bytes of one realisation's state (the module docstring's :math:`B_\\text{state}`)."""
     f = itemsize
-    return int(n_slots * (19 + f) + n_perimeter * incident * (4 + f)
+    return int(n_slots * (20 + f) + n_perimeter * incident * (4 + f) + 4 * force_slots
+               + n_perimeter * force_incident * (4 + f)
                + n_units * (44 * f + 4 * unit_neighbours))
 
 

@@ -18,7 +18,9 @@ One step of length :math:`\Delta t` (``make_step``):
    ``uniform(fold_in(key, step))`` (``kinetics.kinetics_step``), or another kinetics
    strategy of :mod:`nanogel_jax.bond_updates` (replayed, relaxed or scored events);
 3. integrate the overdamped motion :math:`\dot x_i = \mu (F_i + F_i^{ext})` with the
-   bonds of step 2 held fixed (RK4 by default);
+   bonds of step 2 held fixed (RK4 by default), the forces summed over the slots that
+   exert one (the force list, rebuilt when step 2 bonded a pair for the first time:
+   ``candidates.relist_if_changed``; the same forces bit for bit);
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
 5. check for non-finite positions; a step that sets an error bit commits nothing but
@@ -74,6 +76,14 @@ class Model:
             preparation of a 12x15 sample needs about 1.3 x).
         incident_capacity: slots per perimeter node (default: the most candidate pairs
             of a node in the undeformed sample, at least 8; it grows on overflow).
+        force_capacity: entries of the force list, the slots that exert a force without
+            excluded volume (connected or once bonded; ``candidates.force_table``).
+            Default: 1.1 x the initial bonds plus 64, rounded up to 64 (12x15: 1495
+            such slots of 2816 in 1728 entries; pairs bond for the first time rarely
+            after preparation); at most ``slot_capacity``; it grows on overflow.
+        force_incident_capacity: force-list entries per node (default: the most initial
+            bonds of a node plus 2, at most ``incident_capacity``; it grows on
+            overflow).
         rng: ``"hash"`` (default, counter-based, fused) or ``"threefry"`` (jax.random).
     """
 
@@ -90,6 +100,8 @@ class Model:
     skin: float = MODEL_DEFAULTS["skin"]
     slot_capacity: int | None = None
     incident_capacity: int | None = None
+    force_capacity: int | None = None
+    force_incident_capacity: int | None = None
     rng: str = "hash"
 
     def __post_init__(self):
@@ -123,6 +135,19 @@ class Model:
         if self.slot_capacity is None:
             object.__setattr__(self, "slot_capacity",
                                max(64, 64 * math.ceil(1.5 * len(pairs) / 64)))
+        if self.force_capacity is None or self.force_incident_capacity is None:
+            bonds = initial_bonds(self.topology, 0)  # those of every seed, but for ties
+            if self.force_capacity is None:
+                object.__setattr__(self, "force_capacity", min(
+                    self.slot_capacity, 64 * math.ceil((1.1 * len(bonds) + 64) / 64)))
+            if self.force_incident_capacity is None:
+                most = int(np.bincount(bonds.ravel()).max()) if len(bonds) else 0
+                object.__setattr__(self, "force_incident_capacity",
+                                   min(self.incident_capacity, most + 2))
+        for name in ("slot_capacity", "force_capacity", "force_incident_capacity"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
 
     def replace(self, **changes) -> Model:
         return dataclasses.replace(self, **changes)
@@ -224,9 +249,10 @@ def _check_sample_memory(topology: Topology, r_keep: float, skin: float) -> None
     counts = topology.candidate_counts(r_keep)
     n_pairs = int(counts.sum()) // 2
     units = topology.unit_neighbour_counts(candidates.unit_cutoff(topology.r_cut, skin))
-    state = memory.state_bytes(max(64, math.ceil(1.5 * n_pairs)), topology.n_perimeter,
-                               max(8, int(counts.max(initial=0))), topology.n_units,
-                               math.ceil(1.5 * int(units.max(initial=1))))
+    slots, incident = max(64, math.ceil(1.5 * n_pairs)), max(8, int(counts.max(initial=0)))
+    state = memory.state_bytes(slots, topology.n_perimeter, incident, topology.n_units,
+                               math.ceil(1.5 * int(units.max(initial=1))),
+                               force_slots=slots, force_incident=incident)  # at most these
     need = max(memory.build_bytes(topology.n_units) + 24 * n_pairs, memory.run_bytes(state))
     memory.check_fits(
         f"a {topology.rows}x{topology.cols} sample (r_cut + skin = {r_keep:g}: about "
@@ -257,7 +283,8 @@ def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
     topo = model.topology
     bonds = candidates.table_from_pairs(
         topo, initial_bonds(topo, int(seed)), topo.candidate_pairs(model.r_keep),
-        model.slot_capacity, model.incident_capacity, dtype,
+        model.slot_capacity, model.incident_capacity, dtype, model.force_capacity,
+        model.force_incident_capacity,
     )
     positions = jnp.asarray(topo.positions0, dtype)
     return NetworkState(
@@ -297,7 +324,8 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
     """
     integrator = integrators.get(model.integrator)
     update = bond_updates.make_bond_update(model, bond_update, batch_axis, positions_gradient)
-    refreshing = bond_updates.refreshes(model, bond_update) and refresh
+    forming = bond_updates.refreshes(model, bond_update)  # new pairs may bond
+    refreshing = forming and refresh
 
     def step(state: NetworkState, params: Params, refresh_now, x=None, refresh_error=None):
         # A stopped or failed realisation keeps its state (it "freezes").
@@ -310,10 +338,16 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
                 params.r_cut + model.skin, model.skin, refresh_now, batch_axis, frozen,
                 model.new_pair_labile(state.key, params, state.positions.dtype))
         geometry = potentials.slot_components(state.positions, bonds)  # shared with k1
+        refreshed = bonds
         bonds, kerr, log_prob = update(state, bonds, geometry[2], params, x)
+        relisted = False
+        if forming:  # only a pair bonding for the first time adds to the force list
+            bonds, ferr, relisted = candidates.relist_if_changed(bonds, batch_axis)
+            kerr = kerr | ferr
         err = err | kerr
         t = state.step.astype(state.positions.dtype) * params.dt
-        args = (bonds, params)
+        forcing, geometry = _forcing(bonds, geometry, model.excluded_volume)
+        args = (forcing, params)
         k1 = model.vector_field(t, state.positions, args, geometry)
         positions = integrator.step(model.vector_field, t, state.positions, args, params.dt, k1)
         positions = model.clamp(positions, state.reference, state.step + 1, params)
@@ -329,6 +363,10 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
 
         bonds = bonds.replace(weight=keep(state.bonds.weight, bonds.weight),
                               bonded=keep(state.bonds.bonded, bonds.bonded))
+        if forming and bonds.force_slot is not None:  # a rebuilt list is kept with its step
+            bonds = jax.lax.cond(relisted, lambda b: b.replace(**{
+                f: keep(getattr(refreshed, f), getattr(b, f)) for f in _FORCE_LIST}),
+                lambda b: b, bonds)
         return state.replace(
             positions=keep(state.positions, positions), bonds=bonds, neighbours=neighbours,
             refreshed_at=refreshed_at, step=keep(state.step, state.step + 1),
@@ -337,6 +375,20 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
         ), jnp.where(held, 0, log_prob).astype(state.positions.dtype)
 
     return step
+
+
+_FORCE_LIST = ("listed", "force_slot", "force_incident", "force_sign")
+
+
+def _forcing(bonds: BondTable, geometry, excluded_volume: bool):
+    """The table the motion's forces are summed over, and its slot geometry taken from
+    ``geometry`` (that of ``bonds``): the force list (``candidates.force_table``), or
+    the whole table with excluded volume, where every occupied slot exerts a force."""
+    if excluded_volume or bonds.force_slot is None:
+        return bonds, geometry
+    s = bonds.force_slot
+    return candidates.force_table(bonds), tuple(
+        potentials.take(jnp.concatenate([g, jnp.zeros(1, g.dtype)]), s) for g in geometry)
 
 
 # Members of a batch refreshed together by make_batch_refresh (see there).

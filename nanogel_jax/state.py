@@ -19,6 +19,17 @@ For gathers without scatters, every perimeter node also carries its incident lis
 ``incident_sign = +1`` where the node is ``j`` and ``-1`` where it is ``i``, and each
 slot knows its position in the lists of its two nodes (``rank_i``, ``rank_j``).
 These are derived from ``i, j`` at every candidate refresh.
+
+Without excluded volume only a connected or once-bonded slot exerts a force (about
+half of them in a prepared sample), so the step computes the forces over a second,
+shorter list of those slots (``candidates.force_table``): ``force_slot[F]`` (their slot
+indices in ascending order, ``C`` for an empty entry), their own incident lists
+``force_incident[Mf, Np]``, ``force_sign`` (entries index ``force_slot``; ``F`` for an
+empty one) and ``listed[C]``, which slots the list holds. They are derived from the
+slots as well: rebuilt at every refresh and whenever a step's bond events change which
+slots exert a force (a pair bonding for the first time; a model without reformation
+never adds one). A table built without them (``None``) is used whole; a table changed
+by hand takes its new list from ``candidates.list_forces``.
 """
 
 from __future__ import annotations
@@ -36,7 +47,8 @@ NONFINITE_RATES = 2
 SLOT_OVERFLOW = 4
 INCIDENT_OVERFLOW = 8
 NEIGHBOUR_OVERFLOW = 16
-OVERFLOW_BITS = SLOT_OVERFLOW | INCIDENT_OVERFLOW | NEIGHBOUR_OVERFLOW
+FORCE_LIST_OVERFLOW = 32
+OVERFLOW_BITS = SLOT_OVERFLOW | INCIDENT_OVERFLOW | NEIGHBOUR_OVERFLOW | FORCE_LIST_OVERFLOW
 
 ERROR_NAMES = {
     NONFINITE_POSITIONS: "node positions became non-finite",
@@ -44,6 +56,8 @@ ERROR_NAMES = {
     SLOT_OVERFLOW: "bond-slot table overflowed (more candidate pairs than slots)",
     INCIDENT_OVERFLOW: "a node has more bond slots than its incident-list capacity",
     NEIGHBOUR_OVERFLOW: "the unit neighbour list overflowed its capacity",
+    FORCE_LIST_OVERFLOW: "more force-exerting slots than the force list holds (in all, "
+                         "or at a node)",
 }
 
 
@@ -58,7 +72,8 @@ def describe_error(code: int) -> str:
 class BondTable:
     """Fixed-capacity bond slots and the per-node incident lists (see module docstring).
 
-    Shapes: ``C`` slots, ``Np`` perimeter nodes, ``M`` incident entries per node.
+    Shapes: ``C`` slots, ``Np`` perimeter nodes, ``M`` incident entries per node; ``F``
+    entries of the force list and ``Mf`` force entries per node.
     """
 
     i: Any  # int32[C]
@@ -71,6 +86,10 @@ class BondTable:
     incident_sign: Any  # float[M, Np]
     rank_i: Any  # int32[C]
     rank_j: Any  # int32[C]
+    listed: Any = None  # bool[C]
+    force_slot: Any = None  # int32[F]
+    force_incident: Any = None  # int32[Mf, Np]
+    force_sign: Any = None  # float[Mf, Np]
 
     @property
     def capacity(self) -> int:
@@ -79,6 +98,16 @@ class BondTable:
     @property
     def incident_capacity(self) -> int:
         return self.incident.shape[-2]
+
+    @property
+    def force_capacity(self) -> int | None:
+        """``F``, the entries of the force list (``None``: the table has none)."""
+        return None if self.force_slot is None else self.force_slot.shape[-1]
+
+    @property
+    def force_incident_capacity(self) -> int | None:
+        """``Mf``, the force-list entries per node (``None``: the table has none)."""
+        return None if self.force_incident is None else self.force_incident.shape[-2]
 
     def connected(self):
         return self.occupied & (self.weight > 0.5)

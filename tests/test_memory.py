@@ -26,7 +26,8 @@ def test_state_bytes_is_the_size_of_the_state(x64, rows, cols, options):
         estimate = memory.state_bytes(model.slot_capacity, model.topology.n_perimeter,
                                       model.incident_capacity, model.topology.n_units,
                                       state.neighbours.idx.shape[-1],
-                                      jnp.dtype(dtype).itemsize)
+                                      jnp.dtype(dtype).itemsize, model.force_capacity,
+                                      model.force_incident_capacity)
         assert 0 <= _nbytes(state) - estimate <= 64
 
 

@@ -3,8 +3,11 @@ pinned bit for bit (float64) in tests/data/pinned_numbers.json, so that a restru
 of the code that claims to change no result is checked against the numbers the engine
 gave before it.
 
-The pins are rewritten only on purpose, after a change of the model itself:
-``python tests/test_pinned.py --write``.
+The pins are rewritten only on purpose: after a change of the model itself, or after an
+engine change whose only effect is the rounding of some float (XLA contracts
+multiply-adds into fused ones as its kernels fall; every event-derived number, the
+fracture strains, bond counts and outcomes, must then stay equal, and the commit names
+the numbers that moved): ``python tests/test_pinned.py --write``.
 """
 
 import json

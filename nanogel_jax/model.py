@@ -20,7 +20,8 @@ One step of length :math:`\Delta t` (``make_step``):
 3. integrate the overdamped motion :math:`\dot x_i = \mu (F_i + F_i^{ext})` with the
    bonds of step 2 held fixed (RK4 by default), the forces summed over the slots that
    exert one (the force list, rebuilt when step 2 bonded a pair for the first time:
-   ``candidates.relist_if_changed``; the same forces bit for bit);
+   ``candidates.relist_if_changed``; the same forces, but for the last bit where
+   XLA fuses a multiply-add differently);
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
 5. check for non-finite positions; a step that sets an error bit commits nothing but

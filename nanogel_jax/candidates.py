@@ -236,8 +236,8 @@ def force_table(bonds: BondTable) -> BondTable:
     what ``potentials.network_forces`` needs to give the forces of ``bonds`` without
     excluded volume (bit for bit, evaluated alone; inside a compiled step XLA may fuse
     a multiply-add differently, changing the last bit), over about half the slots and a
-    few incident entries per node. Its ranks are not kept (zeros). A table without a force list is returned
-    as it is."""
+    few incident entries per node. Its ranks are not kept (zeros). A table without a
+    force list is returned as it is."""
     if bonds.force_slot is None:
         return bonds
     s = bonds.force_slot

@@ -22,10 +22,9 @@ import numpy as np
 
 from . import candidates, io
 from .model import Model, init_state
-from .state import NetworkState
+from .state import FORCE_LIST_FIELDS, NetworkState
 
 FORMAT = 2
-_FORCE_LIST = ("listed", "force_slot", "force_incident", "force_sign")
 
 
 def _header(model: Model, state: NetworkState, prepared: dict | None) -> dict:
@@ -71,7 +70,7 @@ def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"
     template = init_state(model, 0, want)
     if header["format"] == 1:  # the same leaves without the force list
         template = template.replace(bonds=template.bonds.replace(
-            **dict.fromkeys(_FORCE_LIST)))
+            **dict.fromkeys(FORCE_LIST_FIELDS)))
     treedef = jax.tree_util.tree_structure(template)
     n = treedef.num_leaves
     if header["leaves"] != n or any(f"leaf_{i}" not in arrays for i in range(n)):

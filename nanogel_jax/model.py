@@ -42,7 +42,7 @@ from . import bond_updates, cache, candidates, draws, integrators, kinetics, mem
 from . import chemistry as chemistry_lib
 from .lattice import UNIT_DIAMETER, Topology, build_topology, initial_bonds
 from .params import Params
-from .state import NONFINITE_POSITIONS, BondTable, NetworkState
+from .state import FORCE_LIST_FIELDS, NONFINITE_POSITIONS, BondTable, NetworkState
 from .switches import MODEL_DEFAULTS, SAMPLE
 
 LOADINGS = ("free", "stress", "velocity")
@@ -366,7 +366,7 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
                               bonded=keep(state.bonds.bonded, bonds.bonded))
         if forming and bonds.force_slot is not None:  # a rebuilt list is kept with its step
             bonds = jax.lax.cond(relisted, lambda b: b.replace(**{
-                f: keep(getattr(refreshed, f), getattr(b, f)) for f in _FORCE_LIST}),
+                f: keep(getattr(refreshed, f), getattr(b, f)) for f in FORCE_LIST_FIELDS}),
                 lambda b: b, bonds)
         return state.replace(
             positions=keep(state.positions, positions), bonds=bonds, neighbours=neighbours,
@@ -376,9 +376,6 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
         ), jnp.where(held, 0, log_prob).astype(state.positions.dtype)
 
     return step
-
-
-_FORCE_LIST = ("listed", "force_slot", "force_incident", "force_sign")
 
 
 def _forcing(bonds: BondTable, geometry, excluded_volume: bool):

@@ -49,6 +49,8 @@ INCIDENT_OVERFLOW = 8
 NEIGHBOUR_OVERFLOW = 16
 FORCE_LIST_OVERFLOW = 32
 OVERFLOW_BITS = SLOT_OVERFLOW | INCIDENT_OVERFLOW | NEIGHBOUR_OVERFLOW | FORCE_LIST_OVERFLOW
+# The fields of a BondTable that make up its force list (derived from its slots).
+FORCE_LIST_FIELDS = ("listed", "force_slot", "force_incident", "force_sign")
 
 ERROR_NAMES = {
     NONFINITE_POSITIONS: "node positions became non-finite",

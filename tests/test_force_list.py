@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import nanogel_jax as ng
 from nanogel_jax import candidates, capacity, checkpoint, potentials, simulate
-from nanogel_jax.state import FORCE_LIST_OVERFLOW
+from nanogel_jax.state import FORCE_LIST_FIELDS, FORCE_LIST_OVERFLOW
 
 
 def _consistent(bonds):
@@ -90,10 +90,8 @@ def test_a_pair_bonding_for_the_first_time_is_listed_by_the_step():
     assert bool(after.bonds.listed[fresh])
     _consistent(after.bonds)
     # the step moved the nodes with the whole table's forces
-    ref, _ = step(state.replace(bonds=bonds.replace(force_slot=None, listed=None,
-                                                               force_incident=None,
-                                                               force_sign=None)),
-                            params, False)
+    whole = bonds.replace(**dict.fromkeys(FORCE_LIST_FIELDS))
+    ref, _ = step(state.replace(bonds=whole), params, False)
     np.testing.assert_allclose(np.asarray(after.positions), np.asarray(ref.positions),
                                rtol=0, atol=1e-6)
 
@@ -174,8 +172,7 @@ def test_a_state_file_written_without_the_force_list_is_read_with_it(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         state, _ = ng.run(model, state, ng.Params(speed=1e-3), 200)
-    old = state.replace(bonds=state.bonds.replace(listed=None, force_slot=None,
-                                                  force_incident=None, force_sign=None))
+    old = state.replace(bonds=state.bonds.replace(**dict.fromkeys(FORCE_LIST_FIELDS)))
     arrays = checkpoint.state_arrays(model, old)
     header = json.loads(str(arrays["header"]))
     header["format"] = 1

@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 import numpy_baseline  # noqa: E402
 
 import nanogel_jax as ng  # noqa: E402
-from nanogel_jax import candidates, potentials, simulate  # noqa: E402
+from nanogel_jax import incident, potentials, simulate  # noqa: E402
 from nanogel_jax.model import make_step  # noqa: E402
 from nanogel_jax.potentials import take  # noqa: E402
 
@@ -92,7 +92,7 @@ def scan_time(model, state, params, body_model=None, every=1, n=500, reps=5):
 def force_eval_time(model, state, params, n=2000, reps=5):
     """Seconds per evaluation of the vector field over the force list the step sums over
     (carry-dependent input, so not hoisted)."""
-    forcing = candidates.force_table(state.bonds)
+    forcing = incident.force_table(state.bonds)
 
     def body(x, _):
         return x + 1e-9 * model.vector_field(0.0, x, (forcing, params)), None
@@ -107,7 +107,7 @@ def floor_time(model, state, params, n=2000, reps=5):
     ends, one multiply-add of pair arithmetic, and the same per-node sums (incident
     gathers), plus the dense intra shifts; no cut-off, no masks, no potential; over the
     force list the step sums over."""
-    b = candidates.force_table(state.bonds)
+    b = incident.force_table(state.bonds)
     M = b.incident_capacity
 
     def body(x, _):

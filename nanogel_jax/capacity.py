@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from . import candidates
+from .incident import incident_lists, list_forces
 from .model import Model
 from .state import (
     FORCE_LIST_OVERFLOW,
@@ -52,11 +53,11 @@ def _resized(bonds, slots: int, incident: int, batch: tuple, force: int | None =
                       else force_incident)
 
     def lists(b):
-        inc, sign, ri, rj, _ = candidates.incident_lists(b.i, b.j, b.occupied,
+        inc, sign, ri, rj, _ = incident_lists(b.i, b.j, b.occupied,
                                                          b.incident.shape[-1], incident)
         b = b.replace(incident=inc, incident_sign=sign.astype(b.weight.dtype), rank_i=ri,
                       rank_j=rj)
-        return candidates.list_forces(b, force, force_incident)[0]
+        return list_forces(b, force, force_incident)[0]
 
     for _ in batch:
         lists = jax.vmap(lists)

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import candidates, io
+from . import incident, io
 from .model import Model, init_state
 from .state import FORCE_LIST_FIELDS, NetworkState
 
@@ -84,7 +84,7 @@ def _with_force_list(model: Model, state: NetworkState) -> NetworkState:
     """``state`` (one realisation or a batch) with its force list derived from its slots,
     in the model's capacities or larger where its slots need more."""
     b = jax.tree_util.tree_map(np.asarray, state.bonds)
-    listed = candidates.exerts_force(b)
+    listed = incident.exerts_force(b)
     n_p = b.incident.shape[-1]
     per_node = [np.bincount(np.concatenate([i[k], j[k]]), minlength=n_p).max(initial=0)
                 for i, j, k in zip(b.i.reshape(-1, b.i.shape[-1]),
@@ -95,7 +95,7 @@ def _with_force_list(model: Model, state: NetworkState) -> NetworkState:
     Mf = max(model.force_incident_capacity, int(max(per_node, default=0)))
 
     def relist(bonds):
-        return candidates.list_forces(bonds, F, Mf)[0]
+        return incident.list_forces(bonds, F, Mf)[0]
 
     for _ in state.step.shape:
         relist = jax.vmap(relist)

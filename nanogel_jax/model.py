@@ -20,7 +20,7 @@ One step of length :math:`\Delta t` (``make_step``):
 3. integrate the overdamped motion :math:`\dot x_i = \mu (F_i + F_i^{ext})` with the
    bonds of step 2 held fixed (RK4 by default), the forces summed over the slots that
    exert one (the force list, rebuilt when step 2 bonded a pair for the first time:
-   ``candidates.relist_if_changed``; the same forces, but for the last bit where
+   ``incident.relist_if_changed``; the same forces, but for the last bit where
    XLA fuses a multiply-add differently);
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
@@ -38,7 +38,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import bond_updates, cache, candidates, draws, integrators, kinetics, memory, potentials
+from . import (
+    bond_updates,
+    cache,
+    candidates,
+    draws,
+    incident,
+    integrators,
+    kinetics,
+    memory,
+    potentials,
+)
 from . import chemistry as chemistry_lib
 from .lattice import UNIT_DIAMETER, Topology, build_topology, initial_bonds
 from .params import Params
@@ -78,7 +88,7 @@ class Model:
         incident_capacity: slots per perimeter node (default: the most candidate pairs
             of a node in the undeformed sample, at least 8; it grows on overflow).
         force_capacity: entries of the force list, the slots that exert a force without
-            excluded volume (connected or once bonded; ``candidates.force_table``).
+            excluded volume (connected or once bonded; ``incident.force_table``).
             Default: 1.1 x the initial bonds plus 64, rounded up to 64 (12x15: 1495
             such slots of 2816 in 1728 entries; pairs bond for the first time rarely
             after preparation); at most ``slot_capacity``; it grows on overflow.
@@ -343,7 +353,7 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
         bonds, kerr, log_prob = update(state, bonds, geometry[2], params, x)
         relisted = False
         if forming:  # only a pair bonding for the first time adds to the force list
-            bonds, ferr, relisted = candidates.relist_if_changed(bonds, batch_axis)
+            bonds, ferr, relisted = incident.relist_if_changed(bonds, batch_axis)
             kerr = kerr | ferr
         err = err | kerr
         t = state.step.astype(state.positions.dtype) * params.dt
@@ -380,12 +390,12 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
 
 def _forcing(bonds: BondTable, geometry, excluded_volume: bool):
     """The table the motion's forces are summed over, and its slot geometry taken from
-    ``geometry`` (that of ``bonds``): the force list (``candidates.force_table``), or
+    ``geometry`` (that of ``bonds``): the force list (``incident.force_table``), or
     the whole table with excluded volume, where every occupied slot exerts a force."""
     if excluded_volume or bonds.force_slot is None:
         return bonds, geometry
     s = bonds.force_slot
-    return candidates.force_table(bonds), tuple(
+    return incident.force_table(bonds), tuple(
         potentials.take(jnp.concatenate([g, jnp.zeros(1, g.dtype)]), s) for g in geometry)
 
 

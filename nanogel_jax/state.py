@@ -22,14 +22,14 @@ These are derived from ``i, j`` at every candidate refresh.
 
 Without excluded volume only a connected or once-bonded slot exerts a force (about
 half of them in a prepared sample), so the step computes the forces over a second,
-shorter list of those slots (``candidates.force_table``): ``force_slot[F]`` (their slot
+shorter list of those slots (``incident.force_table``): ``force_slot[F]`` (their slot
 indices in ascending order, ``C`` for an empty entry), their own incident lists
 ``force_incident[Mf, Np]``, ``force_sign`` (entries index ``force_slot``; ``F`` for an
 empty one) and ``listed[C]``, which slots the list holds. They are derived from the
 slots as well: rebuilt at every refresh and whenever a step's bond events change which
 slots exert a force (a pair bonding for the first time; a model without reformation
 never adds one). A table built without them (``None``) is used whole; a table changed
-by hand takes its new list from ``candidates.list_forces``.
+by hand takes its new list from ``incident.list_forces``.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import nanogel_jax as ng
-from nanogel_jax import candidates, chemistry, draws, kinetics, simulate
+from nanogel_jax import candidates, chemistry, draws, incident, kinetics, simulate
 from nanogel_jax.scenes.creep import Creep, run_creep
 from nanogel_jax.scenes.prepare import prepare
 from nanogel_jax.scenes.stretch import Stretch, run_stretch
@@ -144,7 +144,7 @@ def test_any_reading_reproduces_pinned_numbers(x64):
 def _table(i, j, connected, n_nodes, incident_capacity=4):
     i, j = jnp.asarray(i, jnp.int32), jnp.asarray(j, jnp.int32)
     occ = jnp.ones(i.shape[0], bool)
-    inc, sign, ri, rj, over = candidates.incident_lists(i, j, occ, n_nodes, incident_capacity)
+    inc, sign, ri, rj, over = incident.incident_lists(i, j, occ, n_nodes, incident_capacity)
     assert not bool(over)
     w = jnp.asarray(connected, jnp.float32)
     return BondTable(i=i, j=j, occupied=occ, weight=w, labile=occ, bonded=w > 0,

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import nanogel_jax as ng
-from nanogel_jax import candidates, capacity, checkpoint, potentials, simulate
+from nanogel_jax import capacity, checkpoint, incident, potentials, simulate
 from nanogel_jax.state import FORCE_LIST_FIELDS, FORCE_LIST_OVERFLOW
 
 
@@ -20,7 +20,7 @@ def _consistent(bonds):
     """The list holds exactly the slots that exert a force, in ascending order, and its
     incident lists are those of those slots."""
     b = jax.tree_util.tree_map(np.asarray, bonds)
-    listed = np.asarray(candidates.exerts_force(b))
+    listed = np.asarray(incident.exerts_force(b))
     np.testing.assert_array_equal(b.listed, listed)
     held = np.flatnonzero(listed)
     np.testing.assert_array_equal(b.force_slot[:len(held)], held)
@@ -38,7 +38,7 @@ def _forces(dtype):
     """Compiled forces of a table and of its force list (each compiled once)."""
     full = jax.jit(lambda x, b: potentials.network_forces(x, b, ng.Params()))
     listed = jax.jit(lambda x, b: potentials.network_forces(
-        x, candidates.force_table(b), ng.Params()))
+        x, incident.force_table(b), ng.Params()))
     return full, listed
 
 
@@ -58,7 +58,7 @@ def test_the_force_list_gives_the_forces_of_the_whole_table_bit_for_bit(seed, br
             occ = np.asarray(b.occupied)
             w = np.asarray(b.weight).copy()
             w[occ & (rng.random(occ.shape) < broken)] = 0.0
-            bonds, over = candidates.list_forces(b.replace(weight=jnp.asarray(w, dtype)))
+            bonds, over = incident.list_forces(b.replace(weight=jnp.asarray(w, dtype)))
             assert not bool(over)
             x = state.positions + scale * jnp.asarray(rng.standard_normal(
                 state.positions.shape), dtype)

@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 
 import nanogel_jax as ng
-from nanogel_jax import candidates, draws, kinetics, potentials
+from nanogel_jax import draws, incident, kinetics, potentials
 from nanogel_jax.params import LSM_A
 from nanogel_jax.state import BondTable
 
@@ -97,7 +97,7 @@ def _independent_table(n, dtype):
     i = jnp.arange(0, 2 * n, 2, dtype=jnp.int32)
     j = i + 1
     occ = jnp.ones(n, bool)
-    inc, sign, ri, rj, _ = candidates.incident_lists(i, j, occ, 2 * n, 2)
+    inc, sign, ri, rj, _ = incident.incident_lists(i, j, occ, 2 * n, 2)
     return BondTable(i=i, j=j, occupied=occ, weight=jnp.ones(n, dtype), labile=occ, bonded=occ,
                      incident=inc, incident_sign=sign.astype(dtype), rank_i=ri, rank_j=rj)
 
@@ -172,7 +172,7 @@ def test_valence_cap_limits_formation(x64):
     i = jnp.array([0, 0, 0], jnp.int32)
     j = jnp.array([1, 2, 3], jnp.int32)
     occ = jnp.ones(3, bool)
-    inc, sign, ri, rj, _ = candidates.incident_lists(i, j, occ, 4, 4)
+    inc, sign, ri, rj, _ = incident.incident_lists(i, j, occ, 4, 4)
     b = BondTable(i=i, j=j, occupied=occ, weight=jnp.zeros(3), labile=occ, bonded=occ,
                   incident=inc, incident_sign=sign, rank_i=ri, rank_j=rj)
     r = jnp.full(3, 1.05)

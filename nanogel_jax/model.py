@@ -32,6 +32,7 @@ One step of length :math:`\Delta t` (``make_step``):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -348,7 +349,8 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
                 bonds, neighbours, refreshed_at, state.positions, state.notch,
                 params.r_cut + model.skin, model.skin, refresh_now, batch_axis, frozen,
                 model.new_pair_labile(state.key, params, state.positions.dtype))
-        geometry = potentials.slot_components(state.positions, bonds)  # shared with k1
+        # shared by the kinetics and the integrator's first stage
+        geometry = potentials.slot_components(state.positions, bonds)
         refreshed = bonds
         bonds, kerr, log_prob = update(state, bonds, geometry[2], params, x)
         relisted = False
@@ -359,8 +361,10 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
         t = state.step.astype(state.positions.dtype) * params.dt
         forcing, geometry = _forcing(bonds, geometry, model.excluded_volume)
         args = (forcing, params)
-        k1 = model.vector_field(t, state.positions, args, geometry)
-        positions = integrator.step(model.vector_field, t, state.positions, args, params.dt, k1)
+        first = integrator.init(functools.partial(model.vector_field, geometry=geometry), t,
+                                state.positions, args)
+        positions = integrator.step(model.vector_field, t, state.positions, args, params.dt,
+                                    first)
         positions = model.clamp(positions, state.reference, state.step + 1, params)
         err = err | jnp.where(jnp.all(jnp.isfinite(positions)), 0, NONFINITE_POSITIONS)
 

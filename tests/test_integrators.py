@@ -39,3 +39,33 @@ def test_order_of_convergence(x64, integrator, order):
 def test_unknown_integrator():
     with pytest.raises(ValueError, match="integrator must be one of"):
         ng.make_model(2, 2, integrator="leapfrog")
+
+
+@pytest.mark.parametrize("name, taylor_terms", [("euler", 2), ("heun", 3), ("rk4", 5)])
+def test_one_step_on_a_linear_mode_is_the_stability_polynomial(x64, name, taylor_terms):
+    """``init`` then ``step`` on :math:`\\dot y = -\\lambda y` multiply y by the method's
+    stability polynomial :math:`R(z) = \\sum_{k<p+1} z^k/k!`, :math:`z = -\\lambda\\Delta t`
+    (written out here, not taken from the integrator); and :math:`|R(-c)| = 1` at the
+    integrator's real-axis limit ``STABILITY`` c, below 1 just inside it."""
+    import math
+
+    from nanogel_jax import integrators
+
+    solver = integrators.get(name)
+    lam = 3.0
+
+    def field(t, y, args):
+        return {"a": -lam * y["a"], "b": -lam * y["b"]}
+
+    y0 = {"a": jnp.asarray([1.0, -2.0]), "b": jnp.asarray(0.5)}
+
+    def R(z):
+        return sum(z ** k / math.factorial(k) for k in range(taylor_terms))
+
+    for dt in (0.01, 0.2, 0.5):
+        y1 = solver.step(field, 0.0, y0, None, dt, solver.init(field, 0.0, y0, None))
+        for k in y0:
+            np.testing.assert_allclose(y1[k], R(-lam * dt) * y0[k], rtol=1e-13)
+    c = solver.STABILITY
+    assert abs(abs(R(-c)) - 1.0) < 1e-12 and abs(R(-0.99 * c)) < 1.0
+    assert solver.ORDER == taylor_terms - 1

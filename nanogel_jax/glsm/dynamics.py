@@ -170,7 +170,8 @@ def make_step(body: Body, loading: Loading, form: str = DEFAULT_FORM, integrator
         raise ValueError(f"integrator must be one of {INTEGRATOR_NAMES}, got {integrator!r}")
     solver = integrators.get(integrator)
     vector_field = make_vector_field(body, loading, form)
-    return lambda t, y, p: solver.step(vector_field, t, y, p, p.dt)
+    return lambda t, y, p: solver.step(vector_field, t, y, p, p.dt,
+                                       solver.init(vector_field, t, y, p))
 
 
 def initial_state(body: Body, params: GelParams, x0=None) -> GelState:

@@ -1,10 +1,13 @@
 """Explicit one-step integrators behind one interface.
 
-Every integrator module exposes ``step(vector_field, t, y, args, dt, k1=None) -> y``
-for an ODE ``dy/dt = vector_field(t, y, args)`` on any pytree ``y``, plus its ``ORDER``
-and number of force evaluations ``STAGES``. ``k1``, if given, is :math:`f(t_n, y_n)`
-evaluated by the caller (the step shares the slot geometry of the kinetics with it).
-Pick one by name with :func:`get`.
+Every integrator module exposes a pair for an ODE ``dy/dt = vector_field(t, y, args)``
+on any pytree ``y``: ``init(vector_field, t, y, args) -> first``, the integrator state a
+step starts from (for these explicit methods the first stage :math:`f(t_n, y_n)`,
+``explicit.py``), and ``step(vector_field, t, y, args, dt, first) -> y``, the rest of
+the step; plus its ``ORDER``, its number of force evaluations ``STAGES`` and its
+real-axis ``STABILITY`` limit. The two calls let a caller evaluate the start with a
+vector field of its own (the network step shares the slot geometry of its kinetics
+there) while every stage stays the integrator's. Pick one by name with :func:`get`.
 """
 
 from types import ModuleType

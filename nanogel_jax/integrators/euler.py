@@ -5,6 +5,8 @@ r"""Explicit (forward) Euler, order 1.
 
 import jax
 
+from .explicit import init
+
 ORDER = 1
 STAGES = 1
 # Real-axis stability limit: a mode decaying at rate lambda stays bounded while
@@ -12,11 +14,12 @@ STAGES = 1
 STABILITY = 2.0
 
 
-def step(vector_field, t, y, args, dt, k1=None):
+def step(vector_field, t, y, args, dt, k1):
     """One explicit Euler step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
 
-    ``k1``: :math:`f(t_n, y_n)` if the caller has evaluated it already.
+    ``k1``: :math:`f(t_n, y_n)`, the state of :func:`init`.
     """
-    if k1 is None:
-        k1 = vector_field(t, y, args)
     return jax.tree_util.tree_map(lambda y_, k: y_ + dt * k, y, k1)
+
+
+__all__ = ["ORDER", "STABILITY", "STAGES", "init", "step"]

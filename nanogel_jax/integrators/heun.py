@@ -7,6 +7,8 @@ r"""Heun's method (explicit trapezoid, RK2), order 2.
 
 import jax
 
+from .explicit import init
+
 ORDER = 2
 STAGES = 2
 # Real-axis stability limit: a mode decaying at rate lambda stays bounded while
@@ -14,13 +16,14 @@ STAGES = 2
 STABILITY = 2.0
 
 
-def step(vector_field, t, y, args, dt, k1=None):
+def step(vector_field, t, y, args, dt, k1):
     """One Heun step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
 
-    ``k1``: :math:`f(t_n, y_n)` if the caller has evaluated it already.
+    ``k1``: :math:`f(t_n, y_n)`, the state of :func:`init`.
     """
     tm = jax.tree_util.tree_map
-    if k1 is None:
-        k1 = vector_field(t, y, args)
     k2 = vector_field(t + dt, tm(lambda y_, k: y_ + dt * k, y, k1), args)
     return tm(lambda y_, a, b: y_ + 0.5 * dt * (a + b), y, k1, k2)
+
+
+__all__ = ["ORDER", "STABILITY", "STAGES", "init", "step"]

@@ -10,6 +10,8 @@ r"""Classical fourth-order Runge-Kutta, order 4 (the default integrator).
 
 import jax
 
+from .explicit import init
+
 ORDER = 4
 STAGES = 4
 # Real-axis stability limit: a mode decaying at rate lambda stays bounded while
@@ -17,18 +19,19 @@ STAGES = 4
 STABILITY = 2.785293563405282
 
 
-def step(vector_field, t, y, args, dt, k1=None):
+def step(vector_field, t, y, args, dt, k1):
     """One RK4 step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
 
-    ``k1``: :math:`f(t_n, y_n)` if the caller has evaluated it already.
+    ``k1``: :math:`f(t_n, y_n)`, the state of :func:`init`.
     """
     tm = jax.tree_util.tree_map
     half = 0.5 * dt
-    if k1 is None:
-        k1 = vector_field(t, y, args)
     k2 = vector_field(t + half, tm(lambda y_, k: y_ + half * k, y, k1), args)
     k3 = vector_field(t + half, tm(lambda y_, k: y_ + half * k, y, k2), args)
     k4 = vector_field(t + dt, tm(lambda y_, k: y_ + dt * k, y, k3), args)
     return tm(
         lambda y_, a, b, c, d: y_ + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), y, k1, k2, k3, k4
     )
+
+
+__all__ = ["ORDER", "STABILITY", "STAGES", "init", "step"]

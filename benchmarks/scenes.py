@@ -25,6 +25,7 @@ Nothing here is asserted; the figures are written to ``benchmarks/results/scenes
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -46,7 +47,6 @@ import nanogel_jax as ng  # noqa: E402
 from nanogel_jax.cli import main  # noqa: E402
 from nanogel_jax.scenes.prepare import default_equilibration_steps  # noqa: E402
 from nanogel_jax.scenes.stretch import RECORDED, Stretch  # noqa: E402
-from nanogel_jax.units import speed_to_model  # noqa: E402
 
 
 class Compiles:
@@ -126,15 +126,15 @@ def main_(argv=None) -> int:
     pull = ["--max-strain", str(args.max_strain)]
     model = ng.make_model(args.rows, args.cols, loading="velocity")
     params = ng.Params()
-    speed = speed_to_model(args.speed, "bond", params)
-    config = Stretch(max_strain=args.max_strain)
-    rec = config.record_every(model, speed, float(params.dt))
+    config = Stretch(speed=args.speed, units="bond", max_strain=args.max_strain)
+    speed = config.model_speed(params)
+    rec = config.record_every(model, params)
     n_eq = default_equilibration_steps(model)
     counter = Compiles()
 
     rows = {}
     base = engine(args.rows, args.cols, args.seeds, speed, rec,
-                  config.max_steps(model, speed, float(params.dt)))
+                  config.max_steps(model, params))
     rows["engine (ng.run)"] = {**base, "compiles": None}
 
     cold, wall, r, n = scene(["stretch", *sample, *pull, "--P", "0.8", "--P", "1.0", "--speed",
@@ -152,8 +152,8 @@ def main_(argv=None) -> int:
     speeds = (args.speed, 2 * args.speed)
     cold, wall, r, n = scene(["rate-sweep", *sample, *pull, "--P", "0.8",
                         *[w for v in speeds for w in ("--speed", str(v))]], counter)
-    steps = sum(args.seeds * (n_eq + config.max_steps(
-        model, speed_to_model(v, "bond", params), float(params.dt))) for v in speeds)
+    steps = sum(args.seeds * (n_eq + dataclasses.replace(config, speed=v).max_steps(
+        model, params)) for v in speeds)
     rows["rate-sweep (2 speeds)"] = {"wall_s": wall, "cold_wall_s": cold, "compiles": n,
                                      "sample_steps": steps,
                                      "note": "steps counted to max_strain (an upper "

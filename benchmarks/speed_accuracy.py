@@ -124,8 +124,9 @@ def fracture_strains(integrator, dt, dtype, seeds, speed):
         params = params.replace(dt=jnp.asarray(dt, dtype))
         t0 = time.perf_counter()
         try:
-            _, rec, _ = stretch.run_stretch(model, batch, params, stretch.Stretch(),
-                                            snapshot_member=None)
+            _, rec, _ = stretch.run_stretch(
+                model, batch, params.replace(speed=0.0),
+                stretch.Stretch(speed=speed, units="intra"), snapshot_member=None)
         except ng.NonFiniteError:
             return None, time.perf_counter() - t0
     return np.asarray(rec["fracture_strain"], float), time.perf_counter() - t0

@@ -161,8 +161,8 @@ def stretch_compile_time(rows, cols):
     from nanogel_jax.scenes import stretch
 
     model, params, batch = prepared(rows, cols, range(2), settle=0)
-    cfg = stretch.Stretch()
-    rec = cfg.record_every(model, SPEED, float(params.dt))
+    cfg = stretch.Stretch(speed=SPEED, units="intra")
+    rec = cfg.record_every(model, params)
     fn = simulate._chunk_fn(model, rec * cfg.chunk_records, rec, stretch.RECORDED, False,
                             False, True, simulate._params_axes(params), None)
     t0, c0 = time.perf_counter(), time.process_time()

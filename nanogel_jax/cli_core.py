@@ -12,7 +12,7 @@ import time
 from typing import TYPE_CHECKING
 
 from . import io
-from .parameters import DEFAULTS, HELP, NAMES
+from .parameters import DEFAULTS, HELP, NAMES, SCENE_SET
 from .switches import MODEL, SAMPLE
 
 if TYPE_CHECKING:  # the options are built from parameters.py, without loading JAX
@@ -22,7 +22,8 @@ if TYPE_CHECKING:  # the options are built from parameters.py, without loading J
 def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
                       sweep_defaults: dict[str, str] | None = None,
                       preset: bool = False) -> None:
-    """Sample, model switches and every ``Params`` field as options (defaults shown).
+    """Sample, model switches and every ``Params`` field as options (defaults shown),
+    but those a scene sets from its configuration (``parameters.SCENE_SET``).
 
     Fields named in ``sweep`` accept several values (``--P 0.8 --P 1.0``).
     """
@@ -33,6 +34,8 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
     g.add_argument("--x64", action="store_true", help="run in float64")
     g = p.add_argument_group("parameters")
     for name in NAMES:
+        if name in SCENE_SET:
+            continue
         multi = name in sweep
         # --dt: None stands for the default of the integrator preset (0.01; 0.04 fast)
         unset = multi or name == "dt"
@@ -98,7 +101,7 @@ def model_and_params(args, loading: str = "free", **overrides):
     from .params import Params
 
     values = {}
-    for name in NAMES:
+    for name in (n for n in NAMES if n not in SCENE_SET):
         v = getattr(args, name)
         values[name] = (v[0] if v else DEFAULTS[name]) if isinstance(v, list) or v is None else v
     if args.dt is None:

@@ -30,8 +30,13 @@ TABLE: dict[str, tuple[float, tuple[float, float, bool, bool], str]] = {
     "stress": (0.0, (0.0, INF, True, False),
                "applied tensile stress sigma/kappa_bond (sigma/kappa with --units intra)"),
     "speed": (0.0, (0.0, INF, True, False),
-              "pulling speed V (d/tau_bond, d = 2 Delta; d/tau with --units intra)"),
+              "speed V of the moving clamp (d/tau, d = 2 Delta; 0: the clamps hold still)"),
 }
+
+# Fields a scene sets from its own configuration, not options of every command: the
+# pulling speed is ``Stretch.speed`` (``--speed`` of ``nanogel stretch`` and
+# ``rate-sweep``, in the reading of ``--units``).
+SCENE_SET = frozenset({"speed"})
 
 NAMES = tuple(TABLE)
 DEFAULTS = {name: entry[0] for name, entry in TABLE.items()}

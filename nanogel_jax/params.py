@@ -29,7 +29,9 @@ mobility               1.0        unit of mobility :math:`\mu`
 dt                     0.01       docs/model.md s.1: :math:`\Delta t = 10^{-2}\tau`
 P                      0.8        stable fraction assigned at preparation
 stress                 0.0        applied tensile stress :math:`\sigma/\kappa` (creep scene)
-speed                  0.0        pulling speed V in :math:`d/\tau`, :math:`d = 2\Delta`
+speed                  0.0        speed V of the moving clamp in :math:`d/\tau`,
+                                  :math:`d = 2\Delta`; set by the stretch scene from
+                                  its configuration (``Stretch.speed``)
 =====================  =========  ==========================================================
 """
 

@@ -34,6 +34,10 @@ from __future__ import annotations
 import functools
 
 UNITS = ("intra", "bond")
+# The command line's reading unless told otherwise (--units): the publication's
+# (docs/model.md, Units: V in d/tau_bond, sigma/kappa_bond). Python states its numbers
+# in the model's own reading, "intra".
+DEFAULT_UNITS = "bond"
 
 _LABELS = {
     "intra": {"speed": "d/tau", "stress": "kappa", "time": "tau"},
@@ -107,6 +111,6 @@ def labels(units: str, tex: bool = False) -> dict[str, str]:
     return {k: _TEX[v] for k, v in names.items()} if tex else dict(names)
 
 
-__all__ = ["UNITS", "bond_ratio", "factors", "from_model", "labels", "speed_from_model",
-           "speed_to_model", "stress_from_model", "stress_to_model", "time_from_model",
+__all__ = ["DEFAULT_UNITS", "UNITS", "bond_ratio", "factors", "from_model", "labels",
+           "speed_from_model", "speed_to_model", "stress_from_model", "stress_to_model", "time_from_model",
            "time_to_model", "to_model", "validate_units"]

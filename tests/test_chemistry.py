@@ -69,12 +69,12 @@ def test_all_stable_sample_never_gains_a_bond():
     gained = {}
     for chem in ("pair", "any"):
         model = ng.make_model(4, 5, loading="velocity", chemistry=chem, integrator="euler")
-        params = ng.Params(P=1.0, speed=3e-4, dt=0.04)
+        params = ng.Params(P=1.0, dt=0.04)
         state = ng.stack_states([ng.init_state(model, s) for s in (0,)])
         state = prepare(model, state, params, n_equilibrate=100, notch=False)
         assert np.all(np.asarray(ng.bond_counts(state.bonds)["labile"]) == 0)
-        _, rec, _ = run_stretch(model, state, params, Stretch(max_strain=0.3),
-                                snapshot_member=None)
+        _, rec, _ = run_stretch(model, state, params, Stretch(
+            speed=3e-4, units="intra", max_strain=0.3), snapshot_member=None)
         n_total, n_labile = rec["n_total"], rec["n_labile"]
         assert np.isfinite(rec["fracture_strain"]).all()
         gained[chem] = (int(n_labile.max()), int(np.diff(n_total, axis=1).max()))
@@ -120,12 +120,12 @@ def test_any_reading_reproduces_pinned_numbers(x64):
     ref = json.loads((DATA / "any_chemistry_reference.json").read_text())
     seeds = [0, 1, 2]
     model = ng.make_model(5, 10, loading="velocity", chemistry="any")
-    params = ng.Params(P=0.8, speed=5e-3).astype(jnp.float64)
+    params = ng.Params(P=0.8).astype(jnp.float64)
     st = ng.stack_states([ng.init_state(model, s, jnp.float64) for s in seeds])
     st = prepare(model, st, params)
     # the reference pulled every member until all had fractured
-    _, rec, _ = run_stretch(model, st, params, Stretch(max_strain=0.3, keep_fractured=True),
-                            snapshot_member=None)
+    _, rec, _ = run_stretch(model, st, params, Stretch(
+        speed=5e-3, units="intra", max_strain=0.3, keep_fractured=True), snapshot_member=None)
     for k in ("fracture_strain", "n_total", "n_stable", "n_labile", "stress"):
         np.testing.assert_array_equal(np.asarray(rec[k]), np.asarray(ref["stretch"][k]), k)
 

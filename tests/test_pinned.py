@@ -36,10 +36,11 @@ def numbers() -> dict:
     """Every pinned number, computed now (float64; 3x4 samples, default model)."""
     out = {}
     model = ng.make_model(3, 4, loading="velocity")
-    params = ng.Params(P=0.8, speed=5e-3).astype(jnp.float64)
+    params = ng.Params(P=0.8).astype(jnp.float64)
     # every member pulled until all have fractured: the records past a fracture too
     _, rec, _ = run_stretch(model, _batch(model, params), params,
-                            Stretch(max_strain=0.2, keep_fractured=True), snapshot_member=None)
+                            Stretch(speed=5e-3, units="intra", max_strain=0.2,
+                                    keep_fractured=True), snapshot_member=None)
     out["stretch"] = {k: np.asarray(rec[k]).tolist() for k in
                       ("fracture_strain", "stress", "drag_stress", "n_stable", "n_labile")}
 
@@ -52,8 +53,9 @@ def numbers() -> dict:
     model = ng.make_model(3, 4, loading="velocity")
     out["rate_sweep"] = {}
     for V in (1e-2,):  # one speed point of a sweep (each speed compiles its own pull)
-        params = ng.Params(P=jnp.asarray([0.8, 1.0]), speed=V).astype(jnp.float64)
-        r = run_rate(model, _batch(model, params), params, Stretch(max_strain=0.2))
+        params = ng.Params(P=jnp.asarray([0.8, 1.0])).astype(jnp.float64)
+        r = run_rate(model, _batch(model, params), params,
+                     Stretch(speed=V, units="intra", max_strain=0.2))
         out["rate_sweep"][f"{V:g}"] = {k: np.asarray(v).tolist() for k, v in r.items()}
 
     from nanogel_jax.gradients import value_and_grad
@@ -106,8 +108,9 @@ def test_a_pull_whose_fractured_members_leave_it_keeps_the_pinned_numbers(x64):
     confirmation, bit for bit."""
     pinned = json.loads(PINS.read_text())["stretch"]
     model = ng.make_model(3, 4, loading="velocity")
-    params = ng.Params(P=0.8, speed=5e-3).astype(jnp.float64)
-    _, rec, _ = run_stretch(model, _batch(model, params), params, Stretch(max_strain=0.2),
+    params = ng.Params(P=0.8).astype(jnp.float64)
+    _, rec, _ = run_stretch(model, _batch(model, params), params,
+                            Stretch(speed=5e-3, units="intra", max_strain=0.2),
                             snapshot_member=None)
     np.testing.assert_array_equal(rec["fracture_strain"], pinned["fracture_strain"])
     for name in ("stress", "drag_stress", "n_stable", "n_labile"):

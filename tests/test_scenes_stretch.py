@@ -158,10 +158,10 @@ def test_a_fractured_realisation_leaves_the_pull_with_the_numbers_it_had(monkeyp
     from nanogel_jax import simulate
 
     model = ng.make_model(2, 3, loading="velocity", reform=False)
-    params = ng.Params(P=jnp_f([1.0, 0.8, 1.0, 0.8]), speed=1e-2)
+    params = ng.Params(P=jnp_f([1.0, 0.8, 1.0, 0.8]))
     state = _half_cut(model, params)
-    config = Stretch(max_strain=0.06, record_strain=0.002, chunk_records=3,
-                     confirm_strain=0.006)
+    config = Stretch(speed=1e-2, units="intra", max_strain=0.06, record_strain=0.002,
+                     chunk_records=3, confirm_strain=0.006)
     sizes, run = [], simulate.run
 
     def counted(model, state, params, n, **kw):
@@ -202,10 +202,10 @@ def test_a_pull_resumed_after_its_batch_shrank_has_the_same_numbers(tmp_path):
     from nanogel_jax.scenes.stretch import load_checkpoint, save_checkpoint
 
     model = ng.make_model(2, 3, loading="velocity", reform=False)
-    params = ng.Params(P=jnp_f([1.0, 0.8, 1.0, 0.8]), speed=1e-2)
+    params = ng.Params(P=jnp_f([1.0, 0.8, 1.0, 0.8]))
     state = _half_cut(model, params)
-    config = Stretch(max_strain=0.06, record_strain=0.002, chunk_records=3,
-                     confirm_strain=0.006)
+    config = Stretch(speed=1e-2, units="intra", max_strain=0.06, record_strain=0.002,
+                     chunk_records=3, confirm_strain=0.006)
     written = []
 
     def on_chunk(state, records, done, rows):
@@ -242,18 +242,22 @@ def test_stretch_of_a_cut_sample_stops_at_once():
     from test_scenes_fracture import _batch, _cut_column
 
     model = ng.make_model(2, 3, loading="velocity", reform=False)
-    params = ng.Params(P=1.0, speed=1e-2)
+    params = ng.Params(P=1.0)
     state = _cut_column(model, _batch(model, params, [0, 1]), column=0)
-    config = Stretch(max_strain=0.2, record_strain=0.002, chunk_records=5, confirm_strain=0.006)
+    config = Stretch(speed=1e-2, units="intra", max_strain=0.2, record_strain=0.002,
+                     chunk_records=5, confirm_strain=0.006)
     bar = _Bar()
     _, rec, snaps = run_stretch(model, state, params, config, progress=bar)
     np.testing.assert_allclose(rec["fracture_strain"], rec["strain"][:, 0], rtol=1e-6)
     assert rec["strain"].shape[1] == 5  # one chunk: the batch stopped early
     assert len(snaps) == 1
     # the progress bar's horizon is the pull's own, and it ends full when all fracture
-    assert bar.n == config.max_steps(model, float(params.speed), float(params.dt))
-    with pytest.raises(ValueError, match="speed"):
-        run_stretch(model, state, params.replace(speed=0.0), config)
+    assert bar.n == config.max_steps(model, params)
+    with pytest.raises(ValueError, match="speed must be a finite number > 0"):
+        dataclasses.replace(config, speed=0.0)
+    # the speed has one home: a different params.speed is refused, not overridden
+    with pytest.raises(ValueError, match="Stretch.speed"):
+        run_stretch(model, state, params.replace(speed=2e-2), config)
 
 
 @pytest.mark.parametrize("values, words", [
@@ -312,9 +316,10 @@ def test_the_records_do_not_depend_on_the_chunk_length():
     from test_scenes_fracture import _batch
 
     model = ng.make_model(2, 3, loading="velocity")
-    params = ng.Params(P=0.8, speed=1e-2)
+    params = ng.Params(P=0.8)
     state = _batch(model, params, [0, 1])
-    runs = [run_stretch(model, state, params, Stretch(max_strain=0.2, chunk_records=k))
+    runs = [run_stretch(model, state, params, Stretch(speed=1e-2, units="intra",
+                                                       max_strain=0.2, chunk_records=k))
             for k in (2, 5)]
     (_, a, snaps_a), (_, b, snaps_b) = runs
     assert len(snaps_a) > len(snaps_b)  # more frames with shorter chunks

@@ -70,25 +70,22 @@ class PairedPull:
 
     def __post_init__(self):
         units.validate_units(self.units)
-        if not self.speed > 0:
-            raise ValueError(f"speed must be > 0, got {self.speed}")
         if len(set(self.P)) != len(self.P) or not self.P:
             raise ValueError(f"P must be distinct values, got {self.P}")
         validate(self.pull_params(0.8))
+        self.stretch()  # refuses a speed or strain that cannot pull
 
     def pull_params(self, P) -> Params:
-        base = Params(**dict(self.params))
-        return base.replace(P=P, dt=self.dt, speed=units.speed_to_model(self.speed,
-                                                                        self.units, base))
+        return Params(**dict(self.params)).replace(P=P, dt=self.dt)
 
     @property
     def model_speed(self) -> float:
         """V in the model's :math:`d/\\tau`."""
-        return float(self.pull_params(0.8).speed)
+        return self.stretch().model_speed(self.pull_params(0.8))
 
     def stretch(self) -> Stretch:
-        return Stretch(max_strain=self.max_strain, record_strain=self.record_strain,
-                       confirm_strain=self.confirm_strain)
+        return Stretch(speed=self.speed, units=self.units, max_strain=self.max_strain,
+                       record_strain=self.record_strain, confirm_strain=self.confirm_strain)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))

@@ -24,11 +24,10 @@ from .. import units
 from ..cli_core import add_model_options
 from .samples import add_realisation_options, from_option, identical_groups, independence_note
 
-# Defaults are stated in the reading of --units, by default "bond" (docs/model.md, Units:
-# V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond = kappa/6).
-DEFAULT_UNITS = "bond"
-# Pulling speed of `nanogel stretch`: the publication's, 1e-3 d/tau_bond (1.67e-4 d/tau).
-DEFAULT_SPEED = 1e-3
+# Defaults are stated in the reading of --units, by default units.DEFAULT_UNITS = "bond"
+# (docs/model.md, Units: V in d/tau_bond, sigma/kappa_bond; tau_bond = 6 tau, kappa_bond =
+# kappa/6). The pulling speed of `nanogel stretch` is Stretch.speed's default, the
+# publication's 1e-3 d/tau_bond (1.67e-4 d/tau).
 # Applied stresses (sigma/kappa_bond) of `nanogel creep` / `weibull`: 0.05 .. 0.14 kappa; a
 # probe of the 8x10 sample (P = 0.8, horizon 1e4 steps) broke none of 2 at 0.07 kappa and
 # both at 0.10 kappa (docs/scenes.md).
@@ -113,17 +112,21 @@ def progress_bar(args, total, desc):
     return tqdm(total=total, unit="step", desc=desc)
 
 
-def stretch_config(args):
-    """The :class:`Stretch` of the options; its refusals name the options."""
+def stretch_config(args, speed: float | None = None):
+    """The :class:`Stretch` of the options (``speed``: one of a rate sweep's ``--speed``
+    values, else ``--speed``), stated in the reading of ``--units``; its refusals name
+    the options."""
     from .stretch import Stretch
 
     try:
-        return Stretch(max_strain=args.max_strain, record_strain=args.record_strain,
+        return Stretch(speed=args.speed if speed is None else speed, units=args.units,
+                       max_strain=args.max_strain, record_strain=args.record_strain,
                        confirm_strain=args.confirm_strain, keep_fractured=args.keep_fractured,
                        chunk_records=getattr(args, "frame_every", Stretch.chunk_records))
     except ValueError as exc:
         message = str(exc).replace("chunk_records", "frame_every")
-        for name in ("max_strain", "record_strain", "confirm_strain", "frame_every"):
+        for name in ("speed", "max_strain", "record_strain", "confirm_strain",
+                     "frame_every"):
             message = message.replace(name, "--" + name.replace("_", "-"))
         raise ValueError(message) from None
 
@@ -133,7 +136,7 @@ def stretch_config(args):
 
 def _units_option(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("units")
-    g.add_argument("--units", choices=units.UNITS, default=DEFAULT_UNITS,
+    g.add_argument("--units", choices=units.UNITS, default=units.DEFAULT_UNITS,
                    help="reading of the stated and reported speeds, stresses and times "
                    "(--speed, --stress, results): bond = the publication's kappa is the "
                    "inter-unit bond stiffness kappa_inter (tau_bond = (kappa/kappa_inter) "
@@ -162,10 +165,21 @@ def add_scene_options(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds:
                    help="no progress bar")
 
 
-def _stretch_options(p: argparse.ArgumentParser) -> None:
+def _stretch_options(p: argparse.ArgumentParser, speeds: tuple[float, ...] | None = None
+                     ) -> None:
+    """The options of :class:`Stretch`; ``speeds``: ``--speed`` takes several values
+    (a rate sweep), defaulting to these."""
     from .stretch import Stretch
 
     g = p.add_argument_group("stretch")
+    speed = config_field(Stretch, "speed")
+    if speeds is None:
+        g.add_argument("--speed", type=float, default=speed.default,
+                       help=speed.metadata["help"])
+    else:
+        g.add_argument("--speed", type=float, action="append", default=None,
+                       help=f"{speed.metadata['help']} (repeatable; default "
+                       f"{list(speeds)}, see the description)")
     for name in ("max_strain", "record_strain", "confirm_strain"):
         f = config_field(Stretch, name)
         g.add_argument("--" + name.replace("_", "-"), type=type(f.default), default=f.default,
@@ -223,7 +237,7 @@ def register(sub) -> None:
                    help="records between frames (the pull runs in chunks of this many "
                    "records: also the granularity of its progress and of a fractured "
                    "realisation leaving it; the numbers of every record do not depend on it)")
-    p.set_defaults(func=stretch_command, speed=DEFAULT_SPEED)
+    p.set_defaults(func=stretch_command)
 
     for name, func in (("creep", creep_command), ("weibull", weibull_command)):
         p = sub.add_parser(name, formatter_class=Formatter, help=command_help(name))
@@ -252,11 +266,10 @@ def register(sub) -> None:
 
     p = sub.add_parser("rate-sweep", formatter_class=Formatter,
                        help=command_help("rate-sweep"))
-    add_scene_options(p, sweep=("P", "speed"), seeds=4, preset=True,
-            sweep_defaults={"P": "[0.8, 1.0]",
-                            "speed": f"{list(DEFAULT_RATES)}, see the description"})
+    add_scene_options(p, sweep=("P",), seeds=4, preset=True,
+                      sweep_defaults={"P": "[0.8, 1.0]"})
     _units_option(p)
-    _stretch_options(p)
+    _stretch_options(p, speeds=DEFAULT_RATES)
     p.set_defaults(func=rate_sweep_command)
     p.description = (f"speeds default to {list(DEFAULT_RATES)} d/tau_bond (d/tau with --units "
                      "intra), P to [0.8, 1.0]; one batch (one horizon) per speed")

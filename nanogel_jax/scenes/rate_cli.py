@@ -8,8 +8,16 @@ import numpy as np
 from .. import io, units
 from ..analysis import statistics
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import (DEFAULT_RATES, Notes, check_params, progress_bar, stretch_config, sweep_point,
-                   sweep_values, units_record)
+from .cli import (
+    DEFAULT_RATES,
+    Notes,
+    check_params,
+    progress_bar,
+    stretch_config,
+    sweep_point,
+    sweep_values,
+    units_record,
+)
 from .samples import Samples
 
 
@@ -22,33 +30,31 @@ def rate_sweep_command(args) -> int:
     model, params = model_and_params(args, loading="velocity")
     Ps = sweep_values(args.P, [0.8, 1.0])
     rates = sweep_values(args.speed, DEFAULT_RATES)  # in the reading of --units
-    model_rates = [units.speed_to_model(v, args.units, params) for v in rates]
-    params = params.replace(speed=units.speed_to_model(params.speed, args.units, params))
+    if len(set(rates)) != len(rates):
+        raise ValueError(f"--speed values must be distinct, got {rates}")
+    configs = [stretch_config(args, V) for V in rates]  # one pull (one horizon) per speed
     samples = Samples(args, model, Ps)
-    check_params(params, P=Ps, speed=model_rates)
-    if any(v <= 0 for v in rates):
-        raise ValueError(f"--speed values must be > 0, got {rates}")
-    config = stretch_config(args)
+    check_params(params, P=Ps)
     folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)
     print(samples.describe(model))
-    total = sum(config.max_steps(model, v, float(params.dt)) for v in model_rates)
+    total = sum(c.max_steps(model, params) for c in configs)
     bar = progress_bar(args, total, "rate-sweep")
     eps = {P: [] for P in Ps}
     seeds, notes, warnings = {}, Notes(), {}
-    for i, (V, V_model) in enumerate(zip(rates, model_rates)):
+    for i, (V, config_V) in enumerate(zip(rates, configs, strict=True)):
         # one batch per speed (one horizon): every P and seed together
         member_P = [P for P in Ps for _ in samples.offsets]
         member_seed = [s for k in range(len(Ps)) for s in samples.seeds(i * len(Ps) + k)]
         seeds[f"{V:g}"] = member_seed
-        p = params.replace(speed=V_model, P=jnp.asarray(member_P, jnp.result_type(float)))
+        p = params.replace(P=jnp.asarray(member_P, jnp.result_type(float)))
 
-        def pull(state, p=p):
-            return run_rate(model, state, p, config, progress=bar)
+        def pull(state, p=p, config_V=config_V):
+            return run_rate(model, state, p, config_V, progress=bar)
 
         arrays = sweep_point(folder, f"V{V:g}", samples, model, p, member_seed, pull, bar,
-                             config.max_steps(model, V_model, float(params.dt)))
+                             config_V.max_steps(model, params))
         notes.add(f"V = {V:g}", arrays, member_seed)
         e = arrays["fracture_strain"].reshape(len(Ps), len(samples.offsets))
         peak = arrays["peak_stress"].reshape(e.shape)
@@ -82,7 +88,7 @@ def rate_sweep_command(args) -> int:
     })
     io.write_npz(folder / "result.npz", rate=np.asarray(rates),
                  **{f"P{P:g}_fracture_strain": c["fracture_strain"] for P, c in curves.items()})
-    plotting.save(plotting.rate_figure(curves, end_strain=config.max_strain, units=args.units),
+    plotting.save(plotting.rate_figure(curves, end_strain=configs[0].max_strain, units=args.units),
                folder / "fracture_strain_of_rate.png")
     for P, c in curves.items():
         print(f"P = {P:g}: eps_b {np.round(c['fracture_strain_mean'], 4).tolist()} at V {rates} "

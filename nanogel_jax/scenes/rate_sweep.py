@@ -21,7 +21,7 @@ def run_rate(model: Model, state, params: Params, config: Stretch = Stretch(),
              progress=False) -> dict[str, np.ndarray]:
     """One speed: ``{"fracture_strain": (B,), "peak_stress": (B,)}`` (the peak before the
     fracture, :func:`~nanogel_jax.scenes.stretch.peak_before_fracture`) of a prepared batch
-    (``params.P`` may hold one value per member, ``params.speed`` is a scalar)."""
+    pulled at ``config.speed`` (``params.P`` may hold one value per member)."""
     _, rec, _ = run_stretch(model, state, params, config, progress=progress,
                             snapshot_member=None)
     return {"fracture_strain": rec["fracture_strain"],

@@ -48,7 +48,7 @@ import numpy as np
 
 from ..analysis import statistics
 from ..switches import option_field
-from ..units import stress_from_model
+from ..units import labels, speed_to_model, stress_from_model, validate_units
 
 if TYPE_CHECKING:  # the configuration is read by the command line before jax-md is needed
     from ..model import Model
@@ -63,12 +63,24 @@ RECORDED = ("strain", "stress", "drag_stress", "n_total", "n_stable", "n_labile"
 
 @dataclasses.dataclass(frozen=True)
 class Stretch:
-    """Static configuration of a constant-velocity stretch (plain Python numbers).
+    r"""Static configuration of a constant-velocity stretch (plain Python numbers).
 
-    Every field's ``metadata["help"]`` is the help line of its option (``--max-strain``,
-    ...; ``chunk_records`` is ``--frame-every`` of ``nanogel stretch``).
+    The pulling speed ``speed`` is stated in the units reading ``units``
+    (:mod:`nanogel_jax.units`): ``"intra"``, the model's :math:`d/\tau` (Python's
+    reading, the default here), or ``"bond"``, :math:`d/\tau_{bond}` (the command
+    line's default reading, in which the default ``speed = 1e-3`` is the publication's
+    pull, :math:`1.67\times10^{-4}\,d/\tau` at :math:`\kappa_{inter}/\kappa = 1/6`).
+    :func:`run_stretch` pulls at :meth:`model_speed`, which it hands to the motion as
+    ``Params.speed``.
+
+    Every field's ``metadata["help"]`` is the help line of its option (``--speed``,
+    ``--max-strain``, ...; ``chunk_records`` is ``--frame-every`` of ``nanogel stretch``).
     """
 
+    speed: float = option_field(
+        1e-3, "pulling speed V (d/tau_bond, d = 2 Delta; d/tau with --units intra)")
+    units: str = option_field("intra", "reading of speed: intra (d/tau) or bond "
+                              "(d/tau_bond)")
     max_strain: float = option_field(0.6, "end of the pull if not all have fractured")
     record_strain: float = option_field(0.002, "strain between records")
     chunk_records: int = option_field(
@@ -85,10 +97,12 @@ class Stretch:
     def __post_init__(self):
         """Refuse values that cannot give a fracture strain: non-finite or not > 0, no
         record before ``max_strain``, or no room to confirm a fracture before it."""
-        for name in ("max_strain", "record_strain", "confirm_strain"):
+        validate_units(self.units)
+        for name in ("speed", "max_strain", "record_strain", "confirm_strain"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if not isinstance(self.keep_fractured, bool):
             raise ValueError(f"keep_fractured must be True or False, got "
                              f"{self.keep_fractured!r}")
@@ -102,18 +116,37 @@ class Stretch:
                              f"max_strain ({self.max_strain:g}): a fracture is confirmed "
                              "only by that much further pull before the end")
 
-    def steps_per_strain(self, model: Model, speed: float, dt: float) -> float:
+    def model_speed(self, params: Params) -> float:
+        r""":math:`V` in the model's :math:`d/\tau` (``params`` gives
+        :math:`\kappa_{inter}/\kappa` for the ``"bond"`` reading)."""
+        return float(speed_to_model(self.speed, self.units, params))
+
+    def pulling(self, params: Params) -> Params:
+        """``params`` with ``speed`` set to :meth:`model_speed`, the speed of the clamp.
+
+        ``params.speed`` must be 0 (its default) or already that speed (in its own
+        precision): the pulling speed has its one home here."""
+        v = self.model_speed(params)
+        given = np.asarray(params.speed)
+        if given.ndim or not (given == 0 or given == np.asarray(v, given.dtype)):
+            raise ValueError(f"params.speed = {given} d/tau, but the stretch pulls at "
+                             f"Stretch.speed = {self.speed:g} {labels(self.units)['speed']} "
+                             f"({v:g} d/tau): set the speed in the Stretch configuration")
+        return params.replace(speed=v)
+
+    def steps_per_strain(self, model: Model, params: Params) -> float:
         r"""Steps per unit strain: :math:`L_0 / (d V \Delta t)`, :math:`d = 2\Delta`."""
         from ..lattice import UNIT_DIAMETER
 
-        return model.topology.length0 / (UNIT_DIAMETER * speed * dt)
+        return model.topology.length0 / (UNIT_DIAMETER * self.model_speed(params)
+                                         * float(params.dt))
 
-    def record_every(self, model: Model, speed: float, dt: float) -> int:
-        return max(1, round(self.record_strain * self.steps_per_strain(model, speed, dt)))
+    def record_every(self, model: Model, params: Params) -> int:
+        return max(1, round(self.record_strain * self.steps_per_strain(model, params)))
 
-    def max_steps(self, model: Model, speed: float, dt: float) -> int:
-        rec = self.record_every(model, speed, dt)
-        n = math.ceil(self.max_strain * self.steps_per_strain(model, speed, dt) / rec)
+    def max_steps(self, model: Model, params: Params) -> int:
+        rec = self.record_every(model, params)
+        n = math.ceil(self.max_strain * self.steps_per_strain(model, params) / rec)
         return n * rec
 
 
@@ -160,13 +193,14 @@ def confirmation_record(strain, fractured, confirm_strain: float) -> np.ndarray:
 
 def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch(),
                 progress=False, snapshot_member: int | None = 0, start=None, on_chunk=None):
-    """Pull a batch of prepared realisations at ``params.speed`` until all have fractured.
+    """Pull a batch of prepared realisations at ``config.speed`` until all have fractured.
 
     Args:
         model: a model with ``loading="velocity"``.
         state: prepared batch (``prepare``), stacked along a leading axis.
-        params: scalar parameters (``speed`` > 0); a leaf may hold one value per member.
-        config: the :class:`Stretch` configuration.
+        params: scalar parameters; a leaf may hold one value per member. Its ``speed``
+            is set from ``config`` (:meth:`Stretch.pulling`).
+        config: the :class:`Stretch` configuration: the speed and the records.
         progress: ``True`` for a tqdm bar over chunks, or a tqdm instance to update.
         snapshot_member: keep this member's state at every chunk end while it is pulled
             (for snapshots; the last is that of the chunk that confirmed its fracture).
@@ -191,18 +225,17 @@ def run_stretch(model: Model, state, params: Params, config: Stretch = Stretch()
     if model.loading != "velocity":
         raise ValueError(f"the stretch scene needs model.loading='velocity', got "
                          f"{model.loading!r}")
-    speed, dt = float(params.speed), float(params.dt)
-    if not speed > 0:
-        raise ValueError(f"parameter speed must be > 0 for a stretch, got {speed}")
     if np.ndim(state.step) != 1:
         raise ValueError("run_stretch takes a batch of realisations (ng.stack_states)")
-    rec = config.record_every(model, speed, dt)
-    total = config.max_steps(model, speed, dt)
+    params = config.pulling(params)
+    rec = config.record_every(model, params)
+    total = config.max_steps(model, params)
     bar = progress
     if progress is True:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=total, unit="step", desc=f"stretch V={speed:g}")
+        bar = tqdm(total=total, unit="step",
+                   desc=f"stretch V={config.speed:g} {labels(config.units)['speed']}")
     if start is not None and len(start) == 2:  # a pull of a batch of its own members
         start = (*start, np.arange(len(start[0]["strain"])))
 

@@ -39,19 +39,16 @@ def stretch_command(args) -> int:
     check_params(params, P=Ps)
     if args.batch_size < 1:
         raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
-    if not params.speed > 0:
-        raise ValueError(f"--speed must be > 0 for a stretch, got {params.speed}")
+    config = stretch_config(args)
     if args.trajectory:
         _check_writer(args.trajectory_format)
-    speed = params.speed  # in the reading of --units
-    params = params.replace(speed=units.speed_to_model(speed, args.units, params))
+    params = config.pulling(params)  # the values the pull runs with (V in d/tau)
     label = units.labels(args.units)
-    config = stretch_config(args)
     folder = io.open_run_folder(args.out or "runs/stretch", "stretch", vars_for_manifest(args),
                                 resume=args.resume, overwrite=args.overwrite)
     print(samples.describe(model))
-    steps = config.max_steps(model, float(params.speed), float(params.dt))
-    rec_every = config.record_every(model, float(params.speed), float(params.dt))
+    steps = config.max_steps(model, params)
+    rec_every = config.record_every(model, params)
     # every P in one batch (member k * seeds + i: seed i of P number k), up to
     # --batch-size realisations; --paired: every P prepares the same realisations (same
     # bonds and notch; the stable/labile draw is shared too), so P compare pair by pair
@@ -125,8 +122,7 @@ def stretch_command(args) -> int:
                                   "leave the pull once their fracture is confirmed; the mean "
                                   "curves at each record are over those still pulled there "
                                   "(n_pulled)",
-        "speed": float(speed), "record_every_steps": config.record_every(
-            model, float(params.speed), float(params.dt)),
+        "speed": config.speed, "record_every_steps": rec_every,
         "per_P": {f"{P:g}": _jsonable_summary(s) for P, s in summaries.items()},
         "warnings": {f"{P:g}": w for P, w in warned.items() if w},
         **notes.record(),
@@ -135,7 +131,7 @@ def stretch_command(args) -> int:
     io.write_npz(folder / "result.npz", **{f"P{P:g}_{k}": v for P, s in summaries.items()
                                            for k, v in s.items()})
     fig = plotting.stretch_figure(summaries, units=args.units, title=f"{model.topology.rows}x"
-                               f"{model.topology.cols}, V = {float(speed):g} "
+                               f"{model.topology.cols}, V = {config.speed:g} "
                                f"{label['speed']}, {args.seeds} seeds per P")
     plotting.save(fig, folder / "stretch.png")
     for P, s in summaries.items():

@@ -14,13 +14,13 @@ import datetime
 import importlib
 import io as io_text
 import os
-import signal
 import sys
 import time
 from pathlib import Path
 
-from . import cores
+from . import cores, interrupts
 from .errors import CapacityError
+from .interrupts import Terminated
 
 # Every subcommand: the module that adds its options, and its line in `nanogel --help`
 # (the module's own parser takes that line from here). `nanogel --help` and a mistyped
@@ -121,14 +121,6 @@ def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.Argument
                 if isinstance(a, argparse._SubParsersAction))
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, turned into the same clean stop as Ctrl-C (exit status 143)."""
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated
-
-
 class _Tee(io_text.TextIOBase):
     """Writes to the stream it wraps and keeps a copy (the run log)."""
 
@@ -168,11 +160,13 @@ def main(argv: list[str] | None = None) -> int:
             args = parser.parse_args(words)
             command = f"nanogel {args.command}"
             code = int(args.func(args) or 0)
+            interrupts.raise_pending()  # an interrupt Python swallowed on the way
         returned, status = True, f"exit {code}"
     except (ValueError, TypeError, FileExistsError, FloatingPointError, CapacityError) as exc:
         print(f"{command}: error: {exc}", file=sys.stderr)
         code, status = 2, f"exit 2 ({exc})"
     except KeyboardInterrupt as exc:
+        interrupts.clear()
         what = "terminated" if isinstance(exc, Terminated) else "interrupted"
         print(f"{command}: {what}; finished parts are kept: rerun with --resume to continue",
               file=sys.stderr)
@@ -211,7 +205,8 @@ def use_compilation_cache(environ=os.environ) -> str | None:
 
 
 def entry() -> None:
-    """The console script: :func:`main` with SIGTERM handled like Ctrl-C, the
+    """The console script: :func:`main` with SIGTERM handled like Ctrl-C and neither
+    lost (:mod:`nanogel_jax.interrupts`), the
     persistent compilation cache (:func:`use_compilation_cache`) and one device per CPU
     core (:func:`nanogel_jax.cores.use_cpu_cores`), both set before JAX starts. An
     interrupted command leaves at once after flushing its output (``os._exit``), without
@@ -219,7 +214,7 @@ def entry() -> None:
     interrupted in."""
     use_compilation_cache()
     cores.use_cpu_cores()
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    interrupts.install()
     code = main()
     if code in (130, 143):
         sys.stdout.flush()

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import cache, memory, stability
+from . import cache, interrupts, memory, stability
 from . import observables as observables_lib
 from .bond_updates import refreshes
 from .capacity import capacities, grow
@@ -338,6 +338,7 @@ def run(
     if not throw:
         failed = np.asarray(state.error).reshape(-1) != 0
     while done < n_steps:
+        interrupts.raise_pending()  # a Ctrl-C that Python swallowed stops here
         n = min(chunk_steps, n_steps - done)
         state, params = spread(state, params)  # again after a growth
         fn = _chunk_fn(model, n, record_every, names, record_events, replay, batched, axes, stop,

@@ -62,3 +62,44 @@ def test_interrupt_while_starting_up_is_one_line(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
     assert "Traceback" not in err, err[-2000:]
+
+
+def test_an_interrupt_swallowed_by_a_gc_callback_still_stops_the_command(tmp_path, monkeypatch):
+    """Python only reports an exception raised inside a garbage-collection callback (JAX
+    installs one) and goes on. The signal the handler recorded is raised again before
+    the next compiled chunk, so the command still stops with its one line and 130; the
+    swallowed interrupt's report stays off the terminal."""
+    import gc
+
+    from nanogel_jax import interrupts
+    from nanogel_jax.cli import main
+
+    reports = []
+    monkeypatch.setattr(sys, "unraisablehook", reports.append)
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        interrupts.install()
+
+        def callback(phase, info):  # a Ctrl-C landing in a gc callback
+            callback.__dict__.setdefault("hit", interrupts.on_signal(signal.SIGINT, None))
+
+        gc.callbacks.append(callback)
+        try:
+            gc.collect()  # the KeyboardInterrupt raised in the callback is swallowed
+        finally:
+            gc.callbacks.remove(callback)
+        assert reports == []  # a recorded interrupt's report is dropped
+        code = main(["weibull", "--rows", "2", "--cols", "3", "--n-equilibrate", "0",
+                     "--seeds", "1", "--P", "0.8", "--stress", "0.05", "--horizon", "200",
+                     "--check-every", "100", "--no-progress", "--out", str(tmp_path / "w")])
+        assert code == 130
+        interrupts.raise_pending()  # handled: nothing pending any more
+    finally:
+        interrupts.clear()
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+    # with no signal recorded, an unraisable interrupt is reported as before
+    import types
+
+    sys.unraisablehook(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
+    assert len(reports) == 1

@@ -179,7 +179,7 @@ def refresh(sim: Sim, skin: float):
 
 
 def run(sim: Sim, n_steps: int, kinetics_on: bool = True, skin: float = 0.2):
-    """``n_steps`` RK4 steps (kinetics first, as in ``nanogel_jax.model.make_step``)."""
+    """``n_steps`` RK4 steps (kinetics first, as in ``nanogel_jax.step.make_step``)."""
     dt = sim.p["dt"]
     for _ in range(n_steps):
         if kinetics_on:

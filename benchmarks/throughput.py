@@ -29,7 +29,7 @@ import numpy_baseline  # noqa: E402
 
 import nanogel_jax as ng  # noqa: E402
 from nanogel_jax import incident, potentials, simulate  # noqa: E402
-from nanogel_jax.model import make_step  # noqa: E402
+from nanogel_jax.step import make_step  # noqa: E402
 from nanogel_jax.potentials import take  # noqa: E402
 
 SPEED = 5e-4

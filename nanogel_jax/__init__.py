@@ -23,7 +23,7 @@ _EXPORTS = {
     "load_state": "checkpoint", "save_state": "checkpoint",
     "Topology": "lattice", "bond_census": "lattice", "build_topology": "lattice",
     "initial_bonds": "lattice",
-    "Model": "model", "init_state": "model", "make_model": "model", "make_step": "model",
+    "Model": "model", "init_state": "model", "make_model": "model", "make_step": "step",
     "member": "state", "stack_states": "state",
     "Params": "params", "validate": "params",
     "draw_sample": "plotting",

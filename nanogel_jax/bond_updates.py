@@ -1,6 +1,6 @@
 r"""How one step updates the bonds: a static strategy of :func:`nanogel_jax.make_step`.
 
-Step 2 of the step (``model.make_step``) turns the bonds at the start of the step and
+Step 2 of the step (``step.make_step``) turns the bonds at the start of the step and
 the pair distances :math:`r` into the bonds the motion holds fixed. Four strategies,
 chosen when the step is built (``make_step(model, bond_update=...)``), each returning the
 new bonds, error bits and the log-probability of the events it drew:

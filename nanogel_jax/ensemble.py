@@ -46,7 +46,8 @@ import numpy as np
 
 from . import cache, distributed, io, simulate
 from . import observables as observables_lib
-from .model import REFRESH_GROUP, Model, init_state
+from .model import Model, init_state
+from .step import REFRESH_GROUP
 from .params import Params, validate
 from .scenes.prepare import prepare
 from .state import stack_states
@@ -126,7 +127,7 @@ def estimate_memory(model: Model, params: Params, n_steps: int, record_every: in
     """Bytes per realisation and fixed bytes of the loading phase (see the module
     docstring): two compilations of one recording block, for G + 1 and 2 (G + 1) members,
     plus the records of all ``n_steps // record_every`` blocks. G is the batch refresh's
-    group (``model.REFRESH_GROUP``): a batch larger than G has a gathered branch of G
+    group (``step.REFRESH_GROUP``): a batch larger than G has a gathered branch of G
     members, so from G + 1 on the bytes are linear in the batch (below, the estimate is
     an upper bound). Kept per model value and arguments (``cache``)."""
     one = init_state(model, 0, dtype)

@@ -46,7 +46,8 @@ from .errors import (
     NonFiniteError,
     NonFiniteWarning,
 )
-from .model import Model, make_batch_refresh, make_step
+from .model import Model
+from .step import make_batch_refresh, make_step
 from .params import Params, validate
 from .state import (
     OVERFLOW_BITS,
@@ -55,7 +56,7 @@ from .state import (
     describe_error,
 )
 
-# Name of the realisation axis of a batched run (collectives over it: model.make_step).
+# Name of the realisation axis of a batched run (collectives over it: step.make_step).
 BATCH_AXIS = "realisation"
 
 _TRACES: Counter = Counter()
@@ -124,7 +125,7 @@ def _chunk_fn(model: Model, n_steps: int, record_every: int, names: tuple[str, .
 def _build_chunk_fn(model, n_steps, record_every, names, record_events, replay, batched,
                     params_axes, stop, mesh):
     # A batch refreshes only its members that moved, before the vmap of the rest of the
-    # step (model.make_batch_refresh); one realisation refreshes inside its step.
+    # step (step.make_batch_refresh); one realisation refreshes inside its step.
     bond_update = "replay" if replay else "stochastic"
     batch_refresh = batched and refreshes(model, bond_update)
     step = make_step(model, bond_update, batch_axis=BATCH_AXIS if batched else None,

@@ -5,7 +5,7 @@ import jax.extend
 import jax.numpy as jnp
 
 import nanogel_jax as ng
-from nanogel_jax.model import make_step
+from nanogel_jax.step import make_step
 
 
 def _primitives(model):

@@ -97,13 +97,13 @@ def test_a_member_refreshes_when_it_moves_whatever_its_batchmates_do(small):
 
 
 def test_a_batch_refreshes_only_its_movers_in_groups(small):
-    """The batch refresh (model.make_batch_refresh) refreshes the members that have moved
+    """The batch refresh (step.make_batch_refresh) refreshes the members that have moved
     skin/2: gathered where at most ``group`` are due, with the whole batch where more
     are. Five members of which three are due, groups of four and of two: the due ones
     take exactly the table a single-realisation refresh gives them and the others keep
     theirs, every leaf bit for bit."""
     from nanogel_jax import candidates
-    from nanogel_jax.model import make_batch_refresh
+    from nanogel_jax.step import make_batch_refresh
 
     model, params, _ = small
     states = [ng.init_state(model, s) for s in range(5)]

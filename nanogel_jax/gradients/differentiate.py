@@ -25,7 +25,8 @@ import numpy as np
 
 from .. import cache, capacity, simulate
 from ..driver import check_schedule
-from ..model import Model, make_step
+from ..model import Model
+from ..step import make_step
 from ..params import Params, validate
 from ..simulate import BATCH_AXIS
 from ..state import OVERFLOW_BITS, SLOT_OVERFLOW, NetworkState

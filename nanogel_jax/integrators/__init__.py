@@ -1,11 +1,14 @@
-"""Explicit one-step integrators behind one interface.
+r"""Explicit one-step integrators behind one interface.
 
 Every integrator module exposes a pair for an ODE ``dy/dt = vector_field(t, y, args)``
 on any pytree ``y``: ``init(vector_field, t, y, args) -> first``, the integrator state a
 step starts from (for these explicit methods the first stage :math:`f(t_n, y_n)`,
 ``explicit.py``), and ``step(vector_field, t, y, args, dt, first) -> y``, the rest of
 the step; plus its ``ORDER``, its number of force evaluations ``STAGES`` and its
-real-axis ``STABILITY`` limit. The two calls let a caller evaluate the start with a
+real-axis ``STABILITY`` limit c: a mode decaying at rate :math:`\lambda` stays bounded
+while :math:`\Delta t\,\lambda \le c`, where the method's stability polynomial
+:math:`R(z)`, :math:`y_{n+1} = R(z)\,y_n` for :math:`z = -\Delta t\lambda`, has
+:math:`|R(-c)| = 1`. The two calls let a caller evaluate the start with a
 vector field of its own (the network step shares the slot geometry of its kinetics
 there) while every stage stays the integrator's. Pick one by name with :func:`get`.
 """

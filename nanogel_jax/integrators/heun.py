@@ -21,9 +21,9 @@ def step(vector_field, t, y, args, dt, k1):
 
     ``k1``: :math:`f(t_n, y_n)`, the state of :func:`init`.
     """
-    tm = jax.tree_util.tree_map
-    k2 = vector_field(t + dt, tm(lambda y_, k: y_ + dt * k, y, k1), args)
-    return tm(lambda y_, a, b: y_ + 0.5 * dt * (a + b), y, k1, k2)
+    predictor = jax.tree_util.tree_map(lambda y_, k: y_ + dt * k, y, k1)  # Euler's step
+    k2 = vector_field(t + dt, predictor, args)
+    return jax.tree_util.tree_map(lambda y_, a, b: y_ + 0.5 * dt * (a + b), y, k1, k2)
 
 
 __all__ = ["ORDER", "STABILITY", "STAGES", "init", "step"]

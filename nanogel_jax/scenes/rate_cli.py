@@ -8,16 +8,8 @@ import numpy as np
 from .. import io, units
 from ..analysis import statistics
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import (
-    DEFAULT_RATES,
-    Notes,
-    check_params,
-    progress_bar,
-    stretch_config,
-    sweep_point,
-    sweep_values,
-    units_record,
-)
+from .cli import (DEFAULT_RATES, Notes, check_params, progress_bar, stretch_config, sweep_point,
+                  sweep_values, units_record)
 from .samples import Samples
 
 

@@ -47,10 +47,10 @@ import numpy as np
 from . import cache, distributed, io, simulate
 from . import observables as observables_lib
 from .model import Model, init_state
-from .step import REFRESH_GROUP
 from .params import Params, validate
 from .scenes.prepare import prepare
 from .state import stack_states
+from .step import REFRESH_GROUP
 
 COMMAND = "ensemble"
 _FIELDS = tuple(f.name for f in dataclasses.fields(Params))

@@ -47,7 +47,6 @@ from .errors import (
     NonFiniteWarning,
 )
 from .model import Model
-from .step import make_batch_refresh, make_step
 from .params import Params, validate
 from .state import (
     OVERFLOW_BITS,
@@ -55,6 +54,7 @@ from .state import (
     NetworkState,
     describe_error,
 )
+from .step import make_batch_refresh, make_step
 
 # Name of the realisation axis of a batched run (collectives over it: step.make_step).
 BATCH_AXIS = "realisation"

@@ -26,10 +26,10 @@ import numpy as np
 from .. import cache, capacity, simulate
 from ..driver import check_schedule
 from ..model import Model
-from ..step import make_step
 from ..params import Params, validate
 from ..simulate import BATCH_AXIS
 from ..state import OVERFLOW_BITS, SLOT_OVERFLOW, NetworkState
+from ..step import make_step
 from . import estimators
 from .rollout import resolve_observables, rollout
 

@@ -98,6 +98,7 @@ def expand(argv: list[str], subparsers: dict[str, argparse.ArgumentParser]) -> l
     """``argv`` with ``--config FILE`` replaced by the file's options (see the module
     docstring); ``ValueError`` naming the file for what cannot be an option."""
     from .cli_core import IMPLICIT_OPTIONS
+    from .io import current_options
     from .presets import PRESETS
 
     path, rest = split_config(argv)
@@ -114,7 +115,7 @@ def expand(argv: list[str], subparsers: dict[str, argparse.ArgumentParser]) -> l
             raise ValueError(f"--config {path}: unknown command {command!r}")
         dests = {a.dest for a in subparsers[command]._actions}
         options = {k: v for k, v in IMPLICIT_OPTIONS.items() if k in dests}
-        options.update(data["options"])
+        options.update(current_options(data["options"], dests))
         preset = options.get("preset", "default")
         if preset != "default" and options.get("dt") == PRESETS[preset]["dt"]:
             del options["dt"]  # the preset's own step, not an explicit --dt

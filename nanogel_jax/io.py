@@ -22,6 +22,10 @@ from typing import Any
 import numpy as np
 
 MANIFEST = "run.json"
+# Options that earlier versions recorded in the manifest of every command, at this
+# value, and that only some commands have now (the pulling speed became the stretch
+# configuration's): a manifest holding one its command no longer has still resumes.
+RETIRED_OPTIONS = {"speed": 0.0}
 RESULT = "result.json"
 LOG = "log.txt"  # every command run in the folder: its line, output, status, wall time
 
@@ -144,6 +148,13 @@ def _clear_run_folder(path: Path) -> None:
     shutil.rmtree(path)
 
 
+def current_options(recorded: dict[str, Any], known) -> dict[str, Any]:
+    """``recorded`` (a manifest's options) without the :data:`RETIRED_OPTIONS` at their
+    value that are not among ``known`` (the options the command has now)."""
+    return {k: v for k, v in recorded.items()
+            if not (k in RETIRED_OPTIONS and k not in known and v == RETIRED_OPTIONS[k])}
+
+
 def open_run_folder(
     path: str | Path, command: str, options: dict[str, Any], resume: bool = False,
     overwrite: bool = False,
@@ -176,6 +187,7 @@ def open_run_folder(
                 "or choose another --out"
             )
         old = read_manifest(path)
+        old["options"] = current_options(old.get("options", {}), record["options"])
         if old.get("command") != command:
             raise RunFolderError(
                 f"run folder {path} belongs to command {old.get('command')!r}, not {command!r}"

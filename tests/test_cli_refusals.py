@@ -271,3 +271,19 @@ def test_manifest_round_trip_is_plain_json(tmp_path):
     out = io.open_run_folder(tmp_path / "run", "creep", {"seeds": 2})
     assert json.loads((out / io.MANIFEST).read_text())["command"] == "creep"
     assert io.open_run_folder(out, "creep", {"seeds": 2}, resume=True) == out
+
+
+def test_a_manifest_with_a_retired_option_at_its_old_value_still_resumes(tmp_path):
+    """Manifests of earlier versions recorded ``speed: 0.0`` for every command; a creep
+    run folder holding it resumes and repeats by --config, while another value of an
+    option the command no longer has is refused."""
+    from nanogel_jax.cli import _subcommands, build_parser
+    from nanogel_jax.config import expand
+
+    out = io.open_run_folder(tmp_path / "run", "creep", {"seeds": 2, "speed": 0.0})
+    assert io.open_run_folder(out, "creep", {"seeds": 2}, resume=True) == out
+    words = expand(["--config", str(out / io.MANIFEST)], _subcommands(build_parser("creep")))
+    assert "--speed" not in words and words[0] == "creep"
+    other = io.open_run_folder(tmp_path / "other", "creep", {"seeds": 2, "speed": 1e-3})
+    with pytest.raises(io.RunFolderError, match="different options"):
+        io.open_run_folder(other, "creep", {"seeds": 2}, resume=True)

@@ -53,8 +53,8 @@ def _resized(bonds, slots: int, incident: int, batch: tuple, force: int | None =
                       else force_incident)
 
     def lists(b):
-        inc, sign, ri, rj, _ = incident_lists(b.i, b.j, b.occupied,
-                                                         b.incident.shape[-1], incident)
+        inc, sign, ri, rj, _ = incident_lists(b.i, b.j, b.occupied, b.incident.shape[-1],
+                                              incident)
         b = b.replace(incident=inc, incident_sign=sign.astype(b.weight.dtype), rank_i=ri,
                       rank_j=rj)
         return list_forces(b, force, force_incident)[0]

@@ -143,7 +143,7 @@ def force_table(bonds: BondTable) -> BondTable:
     s = bonds.force_slot
 
     def at(x, fill):
-        return potentials.take(jnp.concatenate([x, jnp.full(1, fill, x.dtype)]), s)
+        return potentials.take_padded(x, s, fill)
 
     held = s < bonds.capacity
     zeros = jnp.zeros(s.shape, jnp.int32)

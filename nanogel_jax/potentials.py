@@ -130,6 +130,12 @@ def _take_jvp(primals, tangents):
     return take(values, index), _gather(tangents[0], index)  # linear: transposes to a scatter
 
 
+def take_padded(values, index, fill=0):
+    """``values`` extended by one ``fill`` entry, at ``index`` (which may hold
+    ``len(values)``, the fill: the empty entries of a list)."""
+    return take(jnp.concatenate([values, jnp.full(1, fill, values.dtype)]), index)
+
+
 def perimeter_components(positions):
     """x and y of the perimeter nodes as flat ``(Np,)`` arrays (component-wise gathers
     from 1-D arrays fuse on the CPU; row gathers of ``(N, 2)`` do not)."""

@@ -120,8 +120,7 @@ def _forcing(bonds: BondTable, geometry, excluded_volume: bool):
     if excluded_volume or bonds.force_slot is None:
         return bonds, geometry
     s = bonds.force_slot
-    return incident.force_table(bonds), tuple(
-        potentials.take(jnp.concatenate([g, jnp.zeros(1, g.dtype)]), s) for g in geometry)
+    return incident.force_table(bonds), tuple(potentials.take_padded(g, s) for g in geometry)
 
 
 # Members of a batch refreshed together by make_batch_refresh (see there).

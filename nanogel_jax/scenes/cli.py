@@ -44,13 +44,18 @@ def sweep_values(v, default):
     return list(v) if v else list(default)
 
 
+def check_distinct(name: str, values) -> None:
+    """Refuse a sweep that repeats a value of ``--name``."""
+    if len(set(values)) != len(values):
+        raise ValueError(f"--{name} values must be distinct, got {values}")
+
+
 def check_params(params, **sweeps):
     """Validate ``params`` with every swept value (ValueError names the field and range)."""
     from ..params import validate
 
     for name, values in sweeps.items():
-        if len(set(values)) != len(values):
-            raise ValueError(f"--{name} values must be distinct, got {values}")
+        check_distinct(name, values)
         for v in values:
             validate(params.replace(**{name: v}))
 

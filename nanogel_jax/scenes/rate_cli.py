@@ -8,8 +8,8 @@ import numpy as np
 from .. import io, units
 from ..analysis import statistics
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import (DEFAULT_RATES, Notes, check_params, progress_bar, stretch_config, sweep_point,
-                  sweep_values, units_record)
+from .cli import (DEFAULT_RATES, Notes, check_distinct, check_params, progress_bar,
+                  stretch_config, sweep_point, sweep_values, units_record)
 from .samples import Samples
 
 
@@ -22,8 +22,7 @@ def rate_sweep_command(args) -> int:
     model, params = model_and_params(args, loading="velocity")
     Ps = sweep_values(args.P, [0.8, 1.0])
     rates = sweep_values(args.speed, DEFAULT_RATES)  # in the reading of --units
-    if len(set(rates)) != len(rates):
-        raise ValueError(f"--speed values must be distinct, got {rates}")
+    check_distinct("speed", rates)
     configs = [stretch_config(args, V) for V in rates]  # one pull (one horizon) per speed
     samples = Samples(args, model, Ps)
     check_params(params, P=Ps)

@@ -215,7 +215,7 @@ def _draw(args) -> int:
 IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra", "preset": "default",
                     "trajectory": False, "trajectory_format": "extxyz", "movie": False,
                     "frame_every": 5,
-                    "from_file": None}
+                    "from_file": None, "memory_budget": None}
 
 
 def vars_for_manifest(args) -> dict:

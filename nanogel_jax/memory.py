@@ -20,12 +20,17 @@ list), about ``U^2 (2 f + 5)`` bytes once.
 
 :func:`check_fits` compares an estimate with the memory the machine has available
 (``MemAvailable`` of ``/proc/meminfo``, else the physical memory) and refuses, with the
-size it would need, what cannot fit.
+size it would need, what cannot fit. :func:`batch_that_fits` sizes a batch instead: the
+most realisations of :func:`run_bytes` each within a budget (by default the free memory of
+the devices a batch runs on, :func:`devices_free_bytes`), so the scenes run a sweep in
+smaller batches where a large one would not fit.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import re
 
 COMPILED_PER_STATE = 10.5
 GIB = 2.0**30
@@ -72,3 +77,50 @@ def check_fits(what: str, need: int, available: int | None = None) -> None:
     if available is not None and need > available:
         raise ValueError(f"{what} would need about {need / GIB:.3g} GiB of memory; this "
                          f"machine has {available / GIB:.3g} GiB available")
+
+
+_UNITS = {"": 1, "b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12,
+          "kib": 2**10, "mib": 2**20, "gib": 2**30, "tib": 2**40}
+
+
+def parse_size(text: str) -> int:
+    """Bytes of a size such as ``8GiB``, ``500MB``, ``2.5e9`` (``ValueError`` otherwise)."""
+    match = re.fullmatch(r"\s*([0-9.]+(?:[eE][+-]?[0-9]+)?)\s*([A-Za-z]*)\s*", str(text))
+    unit = match and match.group(2).lower()
+    if not match or unit not in _UNITS:
+        raise ValueError(f"a memory size must be a number of bytes with an optional unit "
+                         f"({', '.join(u for u in _UNITS if u)}; e.g. 8GiB), got {text!r}")
+    size = float(match.group(1)) * _UNITS[unit]
+    if not math.isfinite(size) or size < 1:
+        raise ValueError(f"a memory size must be at least 1 byte, got {text!r}")
+    return int(size)
+
+
+def devices_free_bytes(devices) -> int | None:
+    """Memory a batch laid over ``devices`` can use: the free memory of each accelerator
+    (``memory_stats()``: ``bytes_limit - bytes_in_use``) summed, or, for CPU devices,
+    which share the host's memory, :func:`available_bytes` (``None`` if unknown)."""
+    if all(d.platform == "cpu" for d in devices):
+        return available_bytes()
+    free = 0
+    for d in devices:
+        stats = d.memory_stats() or {}
+        if "bytes_limit" not in stats:
+            return None
+        free += int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    return free
+
+
+def batch_that_fits(requested: int, per_realisation: int, budget: int | None,
+                    multiple: int = 1) -> int:
+    """The largest batch of at most ``requested`` realisations, a multiple of ``multiple``
+    (the devices) where it is smaller, whose compiled run (``per_realisation`` bytes
+    each) fits in ``budget`` bytes (``None``: no limit). Raises ``ValueError`` if not even
+    one realisation fits."""
+    if budget is None or requested * per_realisation <= budget:
+        return requested
+    n = budget // per_realisation
+    if n < 1:
+        raise ValueError(f"one realisation needs about {per_realisation / 2**20:.3g} MiB while "
+                         f"it runs, more than the memory budget of {budget / 2**20:.3g} MiB")
+    return int(n if n < multiple else n // multiple * multiple)

@@ -154,6 +154,16 @@ class Model:
         return cache.cached(self, "model.neighbor_fn", (), lambda: candidates.unit_neighbor_fn(
             self.topology.r_cut, self.skin))
 
+    def state_bytes(self, itemsize: int = 4) -> int:
+        """Bytes of one realisation's state at the model's capacities (``memory.state_bytes``;
+        the unit neighbour list at an upper bound of its allocation), counted without building
+        it."""
+        t = self.topology
+        return memory.state_bytes(
+            self.slot_capacity, t.n_perimeter, self.incident_capacity, t.n_units,
+            _unit_neighbour_bound(t, self.skin), itemsize, self.force_capacity,
+            self.force_incident_capacity)
+
     def neighbours0(self, dtype):
         """Unit neighbour list allocated on the host from the undeformed lattice, once per
         dtype (a list built in float32 cannot serve a float64 state)."""
@@ -234,15 +244,21 @@ def _check_loaded_width(cols, loading) -> None:
             "carries the load and the sample cannot fracture")
 
 
+def _unit_neighbour_bound(topology: Topology, skin: float) -> int:
+    """At least the entries per unit of the unit neighbour list (1.5 x the most units
+    within its cut-off of any unit)."""
+    units = topology.unit_neighbour_counts(candidates.unit_cutoff(topology.r_cut, skin))
+    return math.ceil(1.5 * int(units.max(initial=1)))
+
+
 def _check_sample_memory(topology: Topology, r_keep: float, skin: float) -> None:
     """Refuse, before any pair is listed, a sample whose building or one realisation's
     compiled run would not fit in this machine's memory (``memory`` module)."""
     counts = topology.candidate_counts(r_keep)
     n_pairs = int(counts.sum()) // 2
-    units = topology.unit_neighbour_counts(candidates.unit_cutoff(topology.r_cut, skin))
     slots, incident = max(64, math.ceil(1.5 * n_pairs)), max(8, int(counts.max(initial=0)))
     state = memory.state_bytes(slots, topology.n_perimeter, incident, topology.n_units,
-                               math.ceil(1.5 * int(units.max(initial=1))),
+                               _unit_neighbour_bound(topology, skin),
                                force_slots=slots, force_incident=incident)  # at most these
     need = max(memory.build_bytes(topology.n_units) + 24 * n_pairs, memory.run_bytes(state))
     memory.check_fits(

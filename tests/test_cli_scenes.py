@@ -334,3 +334,48 @@ def test_weibull_fast_preset_holds_100_tau_of_euler_steps(tmp_path):
     assert (options["horizon"], options["check_every"]) == (2500, 50)
     assert main([*argv, "--resume"]) == 0
     assert json.loads((out / io.RESULT).read_text())["per_P"] == r["per_P"]
+
+
+def _realisation_bytes():
+    """What a compiled run of one realisation of the TINY sample counts (scenes/cli)."""
+    import nanogel_jax as ng
+    from nanogel_jax import memory
+
+    return memory.run_bytes(ng.make_model(2, 3).state_bytes())
+
+
+def test_a_sweep_larger_than_the_memory_budget_runs_in_smaller_batches(tmp_path, capsys):
+    """--memory-budget that holds two of the sweep's four realisations: the constant-stress
+    batch is cut to two rows, and every number is the one of the batch of four."""
+    per = _realisation_bytes()
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main([*WEIBULL, "--out", str(whole)]) == 0
+    capsys.readouterr()
+    assert main([*WEIBULL, "--out", str(cut), "--memory-budget", str(int(2.5 * per))]) == 0
+    out = capsys.readouterr().out
+    assert "4 realisations together would need" in out and "batches of 2" in out
+    assert _numbers(cut) == _numbers(whole)
+    assert json.loads((cut / io.MANIFEST).read_text())["options"]["memory_budget"] == int(2.5 * per)
+    assert "memory_budget" not in json.loads((whole / io.MANIFEST).read_text())["options"]
+
+
+@pytest.mark.parametrize("argv, budget, words", [
+    (STRETCH, 1.5, ["--seeds 2", "only 1 fit", "--memory-budget"]),
+    (["rate-sweep", *TINY, "--P", "0.8", "--P", "1.0", "--seeds", "1", "--speed", "0.2"], 1.5,
+     ["--P x --seeds", "2 realisations of a speed", "--memory-budget"]),
+    (WEIBULL, 0.5, ["--memory-budget", "one realisation needs about"]),
+])
+def test_a_memory_budget_too_small_is_refused_before_anything_runs(tmp_path, capsys, argv,
+                                                                   budget, words):
+    out = tmp_path / "run"
+    size = str(int(budget * _realisation_bytes()))
+    assert main([*argv, "--memory-budget", size, "--out", str(out)]) == 2
+    one_error_line(capsys, *words)
+    assert not out.exists()
+
+
+def test_a_memory_budget_that_is_not_a_size_is_refused(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([*WEIBULL, "--memory-budget", "8XB"])
+    assert exc.value.code == 2
+    assert "memory size" in capsys.readouterr().err

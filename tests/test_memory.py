@@ -29,6 +29,9 @@ def test_state_bytes_is_the_size_of_the_state(x64, rows, cols, options):
                                       jnp.dtype(dtype).itemsize, model.force_capacity,
                                       model.force_incident_capacity)
         assert 0 <= _nbytes(state) - estimate <= 64
+        # counted from the model alone, before any state is built: the unit neighbour
+        # list at its allocation bound, so from above, and close
+        assert estimate <= model.state_bytes(jnp.dtype(dtype).itemsize) <= 1.05 * estimate
 
 
 def test_a_sample_that_cannot_fit_is_refused_before_its_pairs_are_listed(monkeypatch):
@@ -63,3 +66,47 @@ def test_a_batch_too_large_for_memory_is_refused_before_compiling(monkeypatch):
                                          r"times that while it runs\) would need about"):
         ng.run(model, batch, ng.Params(), 10)
     assert simulate.trace_count() == before
+
+
+@pytest.mark.parametrize("text,size", [("123", 123), ("8GiB", 8 * 2**30), ("500MB", 5 * 10**8),
+                                       ("2.5e9", 2_500_000_000), (" 64 kib ", 65536)])
+def test_parse_size(text, size):
+    assert memory.parse_size(text) == size
+
+
+@pytest.mark.parametrize("text", ["8XB", "-1GiB", "0", "abc", "", "1e999"])
+def test_parse_size_refuses_what_is_not_a_size(text):
+    with pytest.raises(ValueError, match="memory size"):
+        memory.parse_size(text)
+
+
+def test_batch_that_fits():
+    assert memory.batch_that_fits(32, 100, None) == 32  # no limit known
+    assert memory.batch_that_fits(32, 100, 3200) == 32
+    assert memory.batch_that_fits(32, 100, 3199, multiple=2) == 30  # a multiple of the devices
+    assert memory.batch_that_fits(32, 100, 299, multiple=2) == 2
+    assert memory.batch_that_fits(32, 100, 150, multiple=2) == 1  # fewer than the devices
+    with pytest.raises(ValueError, match="one realisation needs about .* more than the "
+                                         "memory budget"):
+        memory.batch_that_fits(32, 100, 99)
+
+
+def test_free_memory_of_the_devices(monkeypatch):
+    """CPU devices share the host's available memory; accelerators add their own free
+    memory; one that reports no limit leaves it unknown."""
+    monkeypatch.setattr(memory, "available_bytes", lambda: 12345)
+    assert memory.devices_free_bytes(jax.local_devices()) == 12345
+
+    class Accelerator:
+        platform = "gpu"
+
+        def __init__(self, stats):
+            self.stats = stats
+
+        def memory_stats(self):
+            return self.stats
+
+    two = [Accelerator({"bytes_limit": 1000, "bytes_in_use": 300}),
+           Accelerator({"bytes_limit": 2000})]
+    assert memory.devices_free_bytes(two) == 700 + 2000
+    assert memory.devices_free_bytes([Accelerator(None)]) is None

@@ -168,6 +168,47 @@ def add_scene_options(p: argparse.ArgumentParser, sweep: tuple[str, ...], seeds:
                    "write) and start again")
     g.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no progress bar")
+    g.add_argument("--memory-budget", type=_memory_size, default=None, metavar="SIZE",
+                   help="most memory a batch may use, in bytes or with a unit (8GiB, "
+                   "500MB); default: the free memory of the devices (on a CPU, the host's "
+                   "available memory). A batch that would need more runs as smaller ones "
+                   "(the numbers do not depend on it)")
+
+
+def _memory_size(text: str) -> int:
+    from .. import memory
+
+    try:
+        return memory.parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def fitted_batch(args, model, requested: int) -> int:
+    """``requested`` realisations per batch, fewer where their compiled run would not fit
+    in ``--memory-budget`` (default: the free memory of the local devices); each
+    realisation counts :func:`~nanogel_jax.memory.run_bytes` of its state
+    (``Model.state_bytes``, counted without building or compiling anything). Says so when
+    it cuts the batch."""
+    import jax
+    import jax.numpy as jnp
+
+    from .. import memory
+
+    per = memory.run_bytes(model.state_bytes(jnp.dtype(jnp.result_type(float)).itemsize))
+    devices = jax.local_devices()
+    budget = args.memory_budget
+    if budget is None:
+        budget = memory.devices_free_bytes(devices)
+    try:
+        n = memory.batch_that_fits(requested, per, budget, len(devices))
+    except ValueError as exc:
+        raise ValueError(f"--memory-budget: {exc}") from None
+    if n < requested:
+        print(f"memory: {requested} realisations together would need about "
+              f"{requested * per / memory.GIB:.3g} GiB of the {budget / memory.GIB:.3g} GiB "
+              f"budget; batches of {n} ({per / 2**20:.3g} MiB each)")
+    return n
 
 
 def _stretch_options(p: argparse.ArgumentParser, speeds: tuple[float, ...] | None = None

@@ -8,8 +8,18 @@ import numpy as np
 from .. import io, units
 from ..analysis import statistics
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import (DEFAULT_RATES, Notes, check_distinct, check_params, progress_bar,
-                  stretch_config, sweep_point, sweep_values, units_record)
+from .cli import (
+    DEFAULT_RATES,
+    Notes,
+    check_distinct,
+    check_params,
+    fitted_batch,
+    progress_bar,
+    stretch_config,
+    sweep_point,
+    sweep_values,
+    units_record,
+)
 from .samples import Samples
 
 
@@ -26,6 +36,11 @@ def rate_sweep_command(args) -> int:
     configs = [stretch_config(args, V) for V in rates]  # one pull (one horizon) per speed
     samples = Samples(args, model, Ps)
     check_params(params, P=Ps)
+    n = len(Ps) * len(samples.offsets)
+    if fitted_batch(args, model, n) < n:
+        raise ValueError(f"--P x --seeds: the {n} realisations of a speed are pulled "
+                         "together, and fewer fit in the memory budget; lower --seeds, run "
+                         "fewer --P at a time or raise --memory-budget")
     folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)

@@ -8,7 +8,15 @@ import numpy as np
 
 from .. import io, units
 from ..cli_core import model_and_params, vars_for_manifest
-from .cli import DEFAULT_STRESSES, Notes, check_params, progress_bar, sweep_values, units_record
+from .cli import (
+    DEFAULT_STRESSES,
+    Notes,
+    check_params,
+    fitted_batch,
+    progress_bar,
+    sweep_values,
+    units_record,
+)
 from .samples import Samples, groups_of, network_digests
 
 
@@ -38,6 +46,9 @@ def _constant_stress(args, fit: bool) -> int:
     if any(s <= 0 for s in sigmas):
         raise ValueError(f"--stress values must be > 0, got {sigmas}")
     config = creep_config(args.preset, args.horizon, args.check_every)
+    # as many rows as --batch-size, the members and the memory budget allow
+    batch_size = fitted_batch(args, model, min(args.batch_size,
+                                               len(Ps) * len(sigmas) * args.seeds))
     # the manifest records the steps the run holds (the preset's defaults as numbers)
     args.horizon, args.check_every = config.horizon, config.check_every
     folder = io.open_run_folder(args.out or f"runs/{args.command}", args.command,
@@ -55,7 +66,7 @@ def _constant_stress(args, fit: bool) -> int:
     bar = progress_bar(args, len(seeds) * config.horizon, args.command)
     arrays = creep_sweep(model, params, values, lambda rows, p: samples.batch(
         model, p, seeds[rows], rows % args.seeds), network_digests, config,
-        batch_size=args.batch_size, out=folder, progress=bar)
+        batch_size=batch_size, out=folder, progress=bar)
     per_P, notes = {}, Notes()
     for k, P in enumerate(Ps):
         broke, times = [], []

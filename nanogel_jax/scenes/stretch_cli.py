@@ -10,6 +10,7 @@ from ..cli_core import model_and_params, vars_for_manifest
 from .cli import (
     Notes,
     check_params,
+    fitted_batch,
     progress_bar,
     stretch_config,
     sweep_point,
@@ -40,6 +41,17 @@ def stretch_command(args) -> int:
     if args.batch_size < 1:
         raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
     config = stretch_config(args)
+    # every P in one batch (member k * seeds + i: seed i of P number k) while their
+    # seeds fit in --batch-size and in memory; --paired: every P prepares the same
+    # realisations (same bonds and notch; the stable/labile draw is shared too), so P
+    # compare pair by pair
+    per_batch = min(len(Ps), max(1, args.batch_size // args.seeds))
+    fit = fitted_batch(args, model, per_batch * args.seeds)
+    if fit < args.seeds:
+        raise ValueError(f"--seeds {args.seeds}: the realisations of one P are pulled "
+                         f"together, and only {fit} fit in the memory budget; lower "
+                         "--seeds or raise --memory-budget")
+    per_batch = min(per_batch, fit // args.seeds)
     if args.trajectory:
         _check_writer(args.trajectory_format)
     params = config.pulling(params)  # the values the pull runs with (V in d/tau)
@@ -49,10 +61,6 @@ def stretch_command(args) -> int:
     print(samples.describe(model))
     steps = config.max_steps(model, params)
     rec_every = config.record_every(model, params)
-    # every P in one batch (member k * seeds + i: seed i of P number k), up to
-    # --batch-size realisations; --paired: every P prepares the same realisations (same
-    # bonds and notch; the stable/labile draw is shared too), so P compare pair by pair
-    per_batch = max(1, args.batch_size // args.seeds)
     groups = [Ps[g:g + per_batch] for g in range(0, len(Ps), per_batch)]
     bar = progress_bar(args, len(groups) * steps, "stretch")
     seeds_of = {P: samples.seeds(0 if args.paired else k) for k, P in enumerate(Ps)}

@@ -15,7 +15,9 @@ One step of length :math:`\Delta t` (``make_step``):
    first stage with the slot geometry of step 2), the forces summed over the slots that
    exert one (the force list, rebuilt when step 2 bonded a pair for the first time:
    ``incident.relist_if_changed``; the same forces, but for the last bit where
-   XLA fuses a multiply-add differently);
+   XLA fuses a multiply-add differently) by an integrator of two stages or more; with
+   one force evaluation (Euler) gathering the list costs more than it saves, and the
+   forces are summed over the whole table (``benchmarks/NOTES.md``);
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
 5. check for non-finite positions; a step that sets an error bit commits nothing but
@@ -58,6 +60,7 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
     integrator = integrators.get(model.integrator)
     update = bond_updates.make_bond_update(model, bond_update, batch_axis, positions_gradient)
     forming = bond_updates.refreshes(model, bond_update)  # new pairs may bond
+    listed = not model.excluded_volume and integrator.STAGES > 1  # forces over the list
     refreshing = forming and refresh
 
     def step(state: NetworkState, params: Params, refresh_now, x=None, refresh_error=None):
@@ -80,7 +83,7 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
             kerr = kerr | ferr
         err = err | kerr
         t = state.step.astype(state.positions.dtype) * params.dt
-        forcing, geometry = _forcing(bonds, geometry, model.excluded_volume)
+        forcing, geometry = _forcing(bonds, geometry, listed)
         args = (forcing, params)
         first = integrator.init(functools.partial(model.vector_field, geometry=geometry), t,
                                 state.positions, args)
@@ -113,11 +116,12 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
     return step
 
 
-def _forcing(bonds: BondTable, geometry, excluded_volume: bool):
+def _forcing(bonds: BondTable, geometry, listed: bool):
     """The table the motion's forces are summed over, and its slot geometry taken from
-    ``geometry`` (that of ``bonds``): the force list (``incident.force_table``), or
-    the whole table with excluded volume, where every occupied slot exerts a force."""
-    if excluded_volume or bonds.force_slot is None:
+    ``geometry`` (that of ``bonds``): the force list (``incident.force_table``) where
+    ``listed``, else the whole table (with excluded volume every occupied slot exerts a
+    force; with one force evaluation per step the list does not pay)."""
+    if not listed or bonds.force_slot is None:
         return bonds, geometry
     s = bonds.force_slot
     return incident.force_table(bonds), tuple(potentials.take_padded(g, s) for g in geometry)

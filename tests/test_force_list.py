@@ -96,10 +96,12 @@ def test_a_pair_bonding_for_the_first_time_is_listed_by_the_step():
                                rtol=0, atol=1e-6)
 
 
-def test_runs_keep_the_list_consistent_with_the_slots():
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_runs_keep_the_list_consistent_with_the_slots(integrator):
     """A run in which refreshes and formations happen (stress at P = 0, a batch): after
-    every chunk each member's list holds exactly its force-exerting slots."""
-    model = ng.make_model(3, 4, loading="stress")
+    every chunk each member's list holds exactly its force-exerting slots, also under
+    Euler, whose step does not sum over it (a later run of more stages does)."""
+    model = ng.make_model(3, 4, loading="stress", integrator=integrator)
     params = ng.Params(stress=0.1, P=0.0)
     state = ng.stack_states([ng.init_state(model, s) for s in range(3)])
     for _ in range(3):
@@ -107,6 +109,25 @@ def test_runs_keep_the_list_consistent_with_the_slots():
         assert np.all(np.asarray(state.error) == 0)
         for k in range(3):
             _consistent(ng.member(state, k).bonds)
+
+
+@pytest.mark.parametrize("integrator,uses_list", [("euler", False), ("heun", True),
+                                                  ("rk4", True)])
+def test_the_list_is_summed_over_from_two_stages_on(integrator, uses_list):
+    """A list emptied by hand (every entry padding) takes the inter-unit forces out of
+    a step that sums over it; an Euler step, which sums over the whole table, moves the
+    nodes as with the true list, bit for bit."""
+    model = _MODEL.replace(integrator=integrator)
+    params = ng.Params(speed=0.01)
+    state = ng.prepare(model, ng.init_state(model, 1), params)
+    b = state.bonds
+    empty = state.replace(bonds=b.replace(force_slot=jnp.full_like(b.force_slot,
+                                                                   b.i.shape[-1])))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = ng.run(model, state, params, 1)[0].positions
+        e = ng.run(model, empty, params, 1)[0].positions
+    assert np.array_equal(np.asarray(a), np.asarray(e)) != uses_list
 
 
 def _with_a_new_bond(state):

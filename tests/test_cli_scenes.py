@@ -172,21 +172,27 @@ def test_a_killed_stretch_resumes_from_its_last_chunk_with_the_same_numbers(tmp_
         assert (f.positions == g.positions).all()
 
 
-@pytest.mark.slow  # 20-25 s on 2 cores
+@pytest.mark.slow  # 30-60 s on 2 cores
 def test_stretch_of_two_P_in_one_batch_gives_the_numbers_of_a_batch_per_P(tmp_path):
     """The P values of a stretch share one batch; pulled one P per batch
-    (--batch-size = --seeds) every realisation's numbers are the same, bit for bit."""
+    (--batch-size = --seeds, or a --memory-budget that holds one P's seeds) every
+    realisation's numbers are the same, bit for bit."""
     argv = [*STRETCH[:8], "--P", "0.8", "--P", "1.0", "--seeds", "2", "--record-strain", "0.01",
             "--max-strain", "0.3", "--speed", "0.2"]
-    one, per_P = tmp_path / "one", tmp_path / "per_P"
+    one, per_P, memory = tmp_path / "one", tmp_path / "per_P", tmp_path / "memory"
     assert main([*argv, "--out", str(one)]) == 0
     assert main([*argv, "--batch-size", "2", "--out", str(per_P)]) == 0
+    budget = str(int(3.5 * _realisation_bytes()))  # 3 fit: one P's 2 seeds per batch
+    assert main([*argv, "--memory-budget", budget, "--out", str(memory)]) == 0
     assert sorted(p.name for p in (one / io.PARTS).iterdir()) == ["P0.8_1.npz"]
-    assert len(list((per_P / io.PARTS).iterdir())) == 2
-    a, b = (json.loads((x / io.RESULT).read_text())["per_P"] for x in (one, per_P))
-    for P in ("0.8", "1"):
-        for key in ("fracture_strain", "peak_stress", "drag_at_peak", "n_fractured"):
-            assert a[P][key] == b[P][key], (P, key)
+    for cut in (per_P, memory):
+        assert sorted(p.name for p in (cut / io.PARTS).iterdir()) == ["P0.8.npz", "P1.npz"]
+    a = json.loads((one / io.RESULT).read_text())["per_P"]
+    for cut in (per_P, memory):
+        b = json.loads((cut / io.RESULT).read_text())["per_P"]
+        for P in ("0.8", "1"):
+            for key in ("fracture_strain", "peak_stress", "drag_at_peak", "n_fractured"):
+                assert a[P][key] == b[P][key], (cut.name, P, key)
 
 
 @pytest.mark.slow  # 25-50 s on 2 cores

@@ -366,9 +366,9 @@ def test_a_sweep_larger_than_the_memory_budget_runs_in_smaller_batches(tmp_path,
 
 
 @pytest.mark.parametrize("argv, budget, words", [
-    (STRETCH, 1.5, ["--seeds 2", "only 1 fit", "--memory-budget"]),
+    (STRETCH, 1.5, ["2 realisations of one P (--seeds)", "only 1 fit", "--memory-budget"]),
     (["rate-sweep", *TINY, "--P", "0.8", "--P", "1.0", "--seeds", "1", "--speed", "0.2"], 1.5,
-     ["--P x --seeds", "2 realisations of a speed", "--memory-budget"]),
+     ["2 realisations of a speed (--P x --seeds)", "only 1 fit", "--memory-budget"]),
     (WEIBULL, 0.5, ["--memory-budget", "one realisation needs about"]),
 ])
 def test_a_memory_budget_too_small_is_refused_before_anything_runs(tmp_path, capsys, argv,

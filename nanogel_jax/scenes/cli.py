@@ -184,12 +184,14 @@ def _memory_size(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def fitted_batch(args, model, requested: int) -> int:
+def fitted_batch(args, model, requested: int, together: tuple[int, str, str] | None = None
+                 ) -> int:
     """``requested`` realisations per batch, fewer where their compiled run would not fit
     in ``--memory-budget`` (default: the free memory of the local devices); each
     realisation counts :func:`~nanogel_jax.memory.run_bytes` of its state
     (``Model.state_bytes``, counted without building or compiling anything). Says so when
-    it cuts the batch."""
+    it cuts the batch. ``together = (n, whose, lower)``: ``n`` realisations (``whose``,
+    e.g. "of one P") must share a batch; fewer fitting is refused, advising ``lower``."""
     import jax
     import jax.numpy as jnp
 
@@ -204,6 +206,10 @@ def fitted_batch(args, model, requested: int) -> int:
         n = memory.batch_that_fits(requested, per, budget, len(devices))
     except ValueError as exc:
         raise ValueError(f"--memory-budget: {exc}") from None
+    if together is not None and n < together[0]:
+        size, whose, lower = together
+        raise ValueError(f"the {size} realisations {whose} are pulled together, and only {n} "
+                         f"fit in the memory budget; {lower} or raise --memory-budget")
     if n < requested:
         print(f"memory: {requested} realisations together would need about "
               f"{requested * per / memory.GIB:.3g} GiB of the {budget / memory.GIB:.3g} GiB "

@@ -37,10 +37,8 @@ def rate_sweep_command(args) -> int:
     samples = Samples(args, model, Ps)
     check_params(params, P=Ps)
     n = len(Ps) * len(samples.offsets)
-    if fitted_batch(args, model, n) < n:
-        raise ValueError(f"--P x --seeds: the {n} realisations of a speed are pulled "
-                         "together, and fewer fit in the memory budget; lower --seeds, run "
-                         "fewer --P at a time or raise --memory-budget")
+    fitted_batch(args, model, n, together=(n, "of a speed (--P x --seeds)",
+                                           "lower --seeds, run fewer --P at a time"))
     folder = io.open_run_folder(args.out or "runs/rate-sweep", "rate-sweep",
                                 vars_for_manifest(args), resume=args.resume,
                                 overwrite=args.overwrite)

@@ -46,11 +46,8 @@ def stretch_command(args) -> int:
     # realisations (same bonds and notch; the stable/labile draw is shared too), so P
     # compare pair by pair
     per_batch = min(len(Ps), max(1, args.batch_size // args.seeds))
-    fit = fitted_batch(args, model, per_batch * args.seeds)
-    if fit < args.seeds:
-        raise ValueError(f"--seeds {args.seeds}: the realisations of one P are pulled "
-                         f"together, and only {fit} fit in the memory budget; lower "
-                         "--seeds or raise --memory-budget")
+    fit = fitted_batch(args, model, per_batch * args.seeds,
+                       together=(args.seeds, "of one P (--seeds)", "lower --seeds"))
     per_batch = min(per_batch, fit // args.seeds)
     if args.trajectory:
         _check_writer(args.trajectory_format)

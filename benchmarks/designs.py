@@ -134,6 +134,25 @@ def compare_constant_stress(fast: Path, default: Path) -> dict:
                                                                       "sigma_b_ci95")}}}
 
 
+def compare_stretch(fast: dict, default: dict) -> dict:
+    """The fast stretch row against the default one, per P: the mean fracture strains
+    (every realisation fractures within the pull) and the relative difference of the
+    means with its 95% interval from the per-seed differences, the verdict of
+    ``nanogel readings`` (inside +-5%: passes) and how many seeds fractured at the same
+    record strain."""
+    from nanogel_jax.experiments.readings import _relative_difference, fracture_verdict
+
+    out = {}
+    for P, ref in default["fracture_strain"].items():
+        f, r = (np.asarray(x, float) for x in (fast["fracture_strain"][P], ref))
+        rel, ci, n = _relative_difference(f, r)
+        out[P] = {"eps_b_fast": float(np.nanmean(f)), "eps_b_default": float(np.nanmean(r)),
+                  "relative_difference": rel, "ci95": list(ci), "n_paired": n,
+                  "verdict": fracture_verdict(ci),
+                  "same_record": int(np.sum(np.abs(f - r) < 1e-3))}  # half a record
+    return out
+
+
 def run(design: str, work: Path, resume: bool) -> dict:
     command, argv = DESIGNS[design]
     folder = work / design
@@ -183,6 +202,8 @@ def main_(argv=None) -> int:
     row = run(args.design, Path(args.work), args.resume)
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {"rows": {}}
+    if args.design == "stretch-fast" and "stretch" in data["rows"]:
+        row["against_default"] = compare_stretch(row, data["rows"]["stretch"])
     data["machine"] = machine()
     data["rows"][args.design] = row
     out.write_text(json.dumps(data, indent=2))
@@ -192,7 +213,13 @@ def main_(argv=None) -> int:
         print(f"| {r['design']} | {r['wall_min']:.1f} | {r['sample_steps']['executed']:.3g} | "
               f"{r['sample_steps_per_s']:.0f} | {r['load_average'][0]:.1f} |")
     c = row.get("against_default")
-    if c:
+    if c and args.design == "stretch-fast":
+        for P, e in c.items():
+            print(f"P = {P}: eps_b fast {e['eps_b_fast']:.4f}, default "
+                  f"{e['eps_b_default']:.4f}: {100 * e['relative_difference']:+.1f}% "
+                  f"[{100 * e['ci95'][0]:+.1f}%, {100 * e['ci95'][1]:+.1f}%] {e['verdict']}; "
+                  f"{e['same_record']} of {e['n_paired']} seeds at the same record")
+    elif c:
         print(f"fast p_b inside the default's 95% binomial interval at {c['inside']} of "
               f"{c['n_points']} points; broken {c['broken_fast']} fast, "
               f"{c['broken_default']} default")

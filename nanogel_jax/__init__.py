@@ -33,6 +33,7 @@ _EXPORTS = {
     "BondTable": "state", "NetworkState": "state", "bond_counts": "state",
     "describe_error": "state",
     "use_cpu_cores": "cores",
+    "with_preset": "presets",
 }
 
 __all__ = sorted([*_EXPORTS, "units"])

@@ -151,12 +151,13 @@ def make_bond_update(model, strategy: str = "stochastic", batch_axis: str | None
         scored = strategy == "score"
 
         def update(state, bonds, r, params, x):
-            u = draws.uniform(state.key, state.step, r.shape[0], r.dtype, model.rng)
+            k = model.draw_substeps
+            u = draws.substep_uniform(state.key, state.step, r.shape[0], r.dtype, model.rng, k)
             new, err = kinetics.kinetics_step(
                 bonds, sg(r), u, sg(params), inter_valence=inter_valence,
                 scheme=model.scheme, reform_law=model.reform_law, reform=model.reform,
-                batch_axis=batch_axis,
-                priority=kinetics.formation_priority(state.key, state.step, r.shape[0]))
+                batch_axis=batch_axis, priority=kinetics.formation_priority(
+                    state.key, state.step * k if k > 1 else state.step, r.shape[0]))
             new = new.replace(weight=sg(new.weight))
             if not scored:
                 return new, err, none(r)[1]

@@ -15,6 +15,8 @@ from . import io
 from .parameters import DEFAULTS, HELP, NAMES, SCENE_SET
 from .switches import MODEL, SAMPLE
 
+PRESET_SWITCHES = tuple(name for name, s in MODEL.items() if s.preset)
+
 if TYPE_CHECKING:  # the options are built from parameters.py, without loading JAX
     from .params import Params
 
@@ -54,6 +56,12 @@ def _add_switch(g, name: str, switch) -> None:
         g.add_argument(flag, action="store_true", help=switch.help)
     elif switch.choices is not None:
         g.add_argument(flag, choices=switch.choices, default=switch.default, help=switch.help)
+    elif switch.preset:  # None stands for the integrator preset's value
+        from .presets import PRESETS
+
+        g.add_argument(flag, type=type(switch.default), default=None, help=switch.help + (
+            f" (default {PRESETS['default'][name]}; {PRESETS['fast'][name]} with --preset "
+            "fast)"))
     else:
         g.add_argument(flag, type=type(switch.default), default=switch.default,
                        help=switch.help)
@@ -110,6 +118,9 @@ def model_and_params(args, loading: str = "free", **overrides):
     integrator = preset["integrator"] if args.integrator == "rk4" else args.integrator
     check_model_options(args, params, integrator)
     options = switch_values(args)
+    for name in PRESET_SWITCHES:
+        if options[name] is None:
+            options[name] = preset[name]
     rows, cols = options.pop("rows"), options.pop("cols")
     options.update(integrator=integrator, loading=loading, r_cut=float(params.r_cut),
                    **overrides)
@@ -215,7 +226,7 @@ def _draw(args) -> int:
 IMPLICIT_OPTIONS = {"chemistry": "any", "units": "intra", "preset": "default",
                     "trajectory": False, "trajectory_format": "extxyz", "movie": False,
                     "frame_every": 5,
-                    "from_file": None, "memory_budget": None}
+                    "from_file": None, "memory_budget": None, "draw_substeps": 1}
 
 
 def vars_for_manifest(args) -> dict:
@@ -224,8 +235,10 @@ def vars_for_manifest(args) -> dict:
     from .presets import PRESETS
 
     options = dict(vars(args))
-    if "dt" in options and options["dt"] is None:  # the preset's step, as a number
-        options["dt"] = PRESETS.get(options.get("preset", "default"), PRESETS["default"])["dt"]
+    preset = PRESETS.get(options.get("preset", "default"), PRESETS["default"])
+    for name in ("dt", *PRESET_SWITCHES):  # the preset's values, as numbers
+        if name in options and options[name] is None:
+            options[name] = preset[name]
     return {k: v for k, v in options.items()
             if k not in ("func", "out", "resume", "overwrite", "command", "progress", "config")
             and not (k in IMPLICIT_OPTIONS and v == IMPLICIT_OPTIONS[k])}

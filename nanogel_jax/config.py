@@ -97,7 +97,7 @@ def _text(value) -> str:
 def expand(argv: list[str], subparsers: dict[str, argparse.ArgumentParser]) -> list[str]:
     """``argv`` with ``--config FILE`` replaced by the file's options (see the module
     docstring); ``ValueError`` naming the file for what cannot be an option."""
-    from .cli_core import IMPLICIT_OPTIONS
+    from .cli_core import IMPLICIT_OPTIONS, PRESET_SWITCHES
     from .io import current_options
     from .presets import PRESETS
 
@@ -117,8 +117,9 @@ def expand(argv: list[str], subparsers: dict[str, argparse.ArgumentParser]) -> l
         options = {k: v for k, v in IMPLICIT_OPTIONS.items() if k in dests}
         options.update(current_options(data["options"], dests))
         preset = options.get("preset", "default")
-        if preset != "default" and options.get("dt") == PRESETS[preset]["dt"]:
-            del options["dt"]  # the preset's own step, not an explicit --dt
+        for name in ("dt", *PRESET_SWITCHES):
+            if preset != "default" and options.get(name) == PRESETS[preset][name]:
+                del options[name]  # the preset's own value, not an explicit option
         rest = rest[1:] if rest and rest[0] == command else rest
     else:
         if command is None:

@@ -16,6 +16,19 @@ they are :math:`(x + 1/2)\,2^{-32}` for 32 random bits x, exact near 0 (so a per
 probability below :math:`1.2\times 10^{-10}` never fires: lifetimes above about
 :math:`10^{10}` steps count as infinite); in float64 two words give :math:`2^{-64}`
 resolution near 0. Rounding near 1 is clipped below 1, so p = 1 always fires.
+
+Draws of a coarse step that a fine one shares (:func:`substep_uniform`): a step of
+:math:`k\,\Delta t'` takes the draws :math:`u_0..u_{k-1}` of the fine steps
+:math:`kn..kn+k-1` it spans and uses
+
+.. math:: v = 1 - (1 - \min_j u_j)^k,
+
+itself uniform on (0, 1) (the minimum of k uniforms has :math:`P(\min \le m) =
+1 - (1-m)^k`). An event of per-step probability p fires when :math:`v < p`, that is when
+some :math:`u_j < 1 - (1-p)^{1/k}`, the probability that spreads p evenly over the k
+fine steps: a coarse and a fine run of the same key then fire the same slots in the
+same windows while their probabilities agree (common random numbers), and each is
+exact in distribution on its own.
 """
 
 from __future__ import annotations
@@ -62,6 +75,21 @@ def uniform(key, step, n: int, dtype, impl: str = "hash"):
     else:
         u = (hi + 0.5) * scale  # exact near 0, where small probabilities are decided
     return jnp.minimum(u, 1.0 - jnp.finfo(dtype).epsneg)  # rounding must not reach 1
+
+
+def substep_uniform(key, step, n: int, dtype, impl: str = "hash", substeps: int = 1):
+    r"""The uniforms of a step spanning the ``substeps`` fine steps
+    ``substeps * step .. substeps * step + substeps - 1``: :math:`v = 1 - (1 - \min_j
+    u_j)^k`, computed as ``-expm1(k log1p(-min u))`` (exact near 0 in float32). One
+    substep is :func:`uniform` itself."""
+    if substeps == 1:
+        return uniform(key, step, n, dtype, impl)
+    first = jnp.asarray(step) * substeps
+    m = uniform(key, first, n, dtype, impl)
+    for j in range(1, substeps):
+        m = jnp.minimum(m, uniform(key, first + j, n, dtype, impl))
+    v = -jnp.expm1(substeps * jnp.log1p(-m))
+    return jnp.minimum(v, 1.0 - jnp.finfo(jnp.dtype(dtype)).epsneg)
 
 
 def pair_uniform(key, i, j, n_perimeter: int, stream: int, dtype):

@@ -76,6 +76,12 @@ class Model:
             bonds of a node plus 2, at most ``incident_capacity``; it grows on
             overflow).
         rng: ``"hash"`` (default, counter-based, fused) or ``"threefry"`` (jax.random).
+        draw_substeps: fine steps whose draws one step takes (default 1: its own).
+            With k, step n uses the draws of steps kn..kn+k-1 combined
+            (``draws.substep_uniform``): a run at :math:`\\Delta t = k\\,\\Delta t'` fires
+            its events with the random numbers a run at :math:`\\Delta t'` of the same
+            seed uses, so the two compare seed by seed with common random numbers (the
+            fast preset: Euler at 0.04 with k = 4 against RK4 at 0.01).
     """
 
     topology: Topology
@@ -94,10 +100,14 @@ class Model:
     force_capacity: int | None = None
     force_incident_capacity: int | None = None
     rng: str = "hash"
+    draw_substeps: int = MODEL_DEFAULTS["draw_substeps"]
 
     def __post_init__(self):
         if self.rng not in draws.IMPLS:
             raise ValueError(f"rng must be one of {draws.IMPLS}, got {self.rng!r}")
+        k = self.draw_substeps
+        if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 64):
+            raise ValueError(f"draw_substeps must be an integer in [1, 64], got {k!r}")
         if not isinstance(self.topology, Topology):
             raise TypeError(f"topology must be a Topology, got {type(self.topology).__name__}")
         integrators.get(self.integrator)

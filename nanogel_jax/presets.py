@@ -2,7 +2,11 @@ r"""Integrator presets of a pull's loading phase.
 
 ``default``: classical RK4 at :math:`\Delta t = 0.01\tau` (docs/model.md, section 1).
 ``fast``: explicit Euler at :math:`\Delta t = 0.04\tau`, float32, about 16 times fewer
-force evaluations per unit time. Under either preset the sample is prepared (equilibrated,
+force evaluations per unit time, each step firing its kinetic events with the random
+numbers of the default's four steps it spans (``draw_substeps=4``,
+``draws.substep_uniform``), so a fast and a default pull of one seed share their
+randomness (common random numbers) and differ by the integration alone until their
+trajectories part. Under either preset the sample is prepared (equilibrated,
 typed, notched) with the default, so a fast pull starts from the network a default pull
 of the same seed starts from and the two compare seed by seed.
 
@@ -17,8 +21,8 @@ from __future__ import annotations
 
 from . import cache
 
-PRESETS = {"default": {"integrator": "rk4", "dt": 0.01},
-           "fast": {"integrator": "euler", "dt": 0.04}}
+PRESETS = {"default": {"integrator": "rk4", "dt": 0.01, "draw_substeps": 1},
+           "fast": {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}}
 
 FAST_VALIDATION = (
     "fast preset (Euler dt = 0.04, float32; preparation with RK4 dt = 0.01): within 1% of "
@@ -32,8 +36,10 @@ FAST_VALIDATION = (
 
 
 def check_preset(name: str, integrator: str, dt) -> dict:
-    """The preset's ``{"integrator", "dt"}``; ``ValueError`` for an unknown name or for
-    ``--preset fast`` together with an explicit ``--integrator``/``--dt``."""
+    """The preset's ``{"integrator", "dt", "draw_substeps"}``; ``ValueError`` for an
+    unknown name or for ``--preset fast`` together with an explicit
+    ``--integrator``/``--dt`` (an explicit ``--draw-substeps`` is allowed: ``1`` runs
+    the fast integrator with its own draws)."""
     if name not in PRESETS:
         raise ValueError(f"--preset must be one of {sorted(PRESETS)}, got {name!r}")
     if name != "default" and (integrator != PRESETS["default"]["integrator"] or
@@ -43,10 +49,22 @@ def check_preset(name: str, integrator: str, dt) -> dict:
     return PRESETS[name]
 
 
+def with_preset(name: str, model, params):
+    """``(model, params)`` under the preset ``name``: its integrator and draws on the
+    model, its dt on the parameters (``ng.with_preset("fast", model, params)``; prepare
+    with :func:`preparation_model` and the default dt, as the scenes do)."""
+    if name not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
+    p = PRESETS[name]
+    return (model.replace(integrator=p["integrator"], draw_substeps=p["draw_substeps"]),
+            params.replace(dt=p["dt"]))
+
+
 def preparation_model(model):
-    """``model`` with the default integrator (the preparation of every preset), made once
+    """``model`` with the default integrator and draws (the preparation of every preset), made once
     per model value and cached (``cache``), so a sweep compiles its preparation once."""
-    rk4 = PRESETS["default"]["integrator"]
-    if model.integrator == rk4:
+    default = PRESETS["default"]
+    if model.integrator == default["integrator"] and model.draw_substeps == 1:
         return model
-    return cache.cached(model, "presets.preparation", (), lambda: model.replace(integrator=rk4))
+    return cache.cached(model, "presets.preparation", (), lambda: model.replace(
+        integrator=default["integrator"], draw_substeps=default["draw_substeps"]))

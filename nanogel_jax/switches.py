@@ -24,12 +24,15 @@ class Switch:
         choices: the allowed values of a named choice (``None``: a number or a switch).
         flag: the option where it is not ``--<name with dashes>``; a ``True`` default's
             flag turns it off (``--no-reform``), a ``False`` default's turns it on.
+        preset: the integrator preset sets it unless given (``nanogel_jax/presets.py``;
+            ``default`` is then the default preset's value).
     """
 
     default: Any
     help: str
     choices: tuple[str, ...] | None = None
     flag: str | None = None
+    preset: bool = False
 
     def option(self, name: str) -> str:
         return self.flag or "--" + name.replace("_", "-")
@@ -64,6 +67,9 @@ MODEL: dict[str, Switch] = {
     "refresh_every": Switch(1, "steps between checks of the candidate refresh trigger "
                             "(a node moved > skin/2)"),
     "skin": Switch(0.2, "candidate skin beyond r_c (Delta)"),
+    "draw_substeps": Switch(1, "kinetic draws of k steps of dt/k combined into each step, "
+                            "so a run at dt = k dt' shares its random numbers with a run "
+                            "at dt' of the same seed", preset=True),
 }
 
 SAMPLE_DEFAULTS = {name: s.default for name, s in SAMPLE.items()}

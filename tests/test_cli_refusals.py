@@ -103,6 +103,7 @@ BAD = [
     (["--r_cut", "inf"], ["r_cut", "outside its allowed range"]),
     (["--mobility", "0"], ["mobility", "outside its allowed range"]),
     (["--U0_stable", "-100"], ["U0_stable", "[0, inf)"]),
+    (["--draw-substeps", "0"], ["draw_substeps", "[1, 64]"]),
 ]
 STRETCH_BAD = [
     (["--record-strain", "0.1", "--max-strain", "0.05"], ["--record-strain", "--max-strain"]),

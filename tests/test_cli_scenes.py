@@ -338,8 +338,25 @@ def test_weibull_fast_preset_holds_100_tau_of_euler_steps(tmp_path):
     assert r["preparation"]["dt"] == 0.01
     options = json.loads((out / io.MANIFEST).read_text())["options"]
     assert (options["horizon"], options["check_every"]) == (2500, 50)
+    assert options["draw_substeps"] == 4  # the default's four steps' draws
     assert main([*argv, "--resume"]) == 0
     assert json.loads((out / io.RESULT).read_text())["per_P"] == r["per_P"]
+
+
+def test_a_fast_run_that_drew_its_own_numbers_resumes_only_so(tmp_path, capsys):
+    """A run folder of the fast preset without draw_substeps in its manifest drew its
+    own numbers (``--draw-substeps 1``): resuming it under the preset's shared draws is
+    refused, naming the option; with ``--draw-substeps 1`` it resumes."""
+    out = tmp_path / "own"
+    argv = ["weibull", *TINY, "--P", "1.0", "--stress", "0.004", "--seeds", "1",
+            "--horizon", "100", "--preset", "fast", "--out", str(out)]
+    assert main([*argv, "--draw-substeps", "1"]) == 0
+    options = json.loads((out / io.MANIFEST).read_text())["options"]
+    assert "draw_substeps" not in options  # at its implicit value
+    capsys.readouterr()
+    assert main([*argv, "--resume"]) == 2
+    one_error_line(capsys, "draw_substeps")
+    assert main([*argv, "--draw-substeps", "1", "--resume"]) == 0
 
 
 def _realisation_bytes():

@@ -102,11 +102,12 @@ def _independent_table(n, dtype):
                      incident=inc, incident_sign=sign.astype(dtype), rank_i=ri, rank_j=rj)
 
 
-def _run_kinetics(bonds, r, params, n_steps, impl, key=0, scheme="exact", reform=True):
+def _run_kinetics(bonds, r, params, n_steps, impl, key=0, scheme="exact", reform=True,
+                  substeps=1):
     key = jax.random.PRNGKey(key)
 
     def body(b, step):
-        u = draws.uniform(key, step, r.shape[0], r.dtype, impl)
+        u = draws.substep_uniform(key, step, r.shape[0], r.dtype, impl, substeps)
         b, _ = kinetics.kinetics_step(b, r, u, params, inter_valence=2, scheme=scheme,
                                       reform=reform)
         return b, b.connected()
@@ -114,10 +115,12 @@ def _run_kinetics(bonds, r, params, n_steps, impl, key=0, scheme="exact", reform
     return jax.lax.scan(body, bonds, jnp.arange(n_steps))
 
 
+@pytest.mark.parametrize("substeps", [1, 4])
 @pytest.mark.parametrize("impl", draws.IMPLS)
 @pytest.mark.parametrize("scheme", kinetics.SCHEMES)
-def test_stationary_connected_fraction(x64, impl, scheme):
-    """At a fixed length where both rates are moderate, the connected fraction -> pi."""
+def test_stationary_connected_fraction(x64, impl, scheme, substeps):
+    """At a fixed length where both rates are moderate, the connected fraction -> pi
+    (each step's draws its own, or combined from four substeps)."""
     p = ng.Params()
     n = 4000
     r_star = 1.38  # labile: K_r dt and K_f dt both O(1e-2)
@@ -135,17 +138,19 @@ def test_stationary_connected_fraction(x64, impl, scheme):
     relax_steps = 1.0 / ((kr + kf) * p.dt)
     n_steps = int(20 * relax_steps) + 1
     _, conn = _run_kinetics(_independent_table(n, jnp.float64), r, p, n_steps, impl,
-                            scheme=scheme)
+                            scheme=scheme, substeps=substeps)
     frac = float(np.mean(np.asarray(conn[-1])))
     se = np.sqrt(pi * (1 - pi) / n)
     assert abs(frac - pi) < 4 * se, (frac, pi, se)
 
 
+@pytest.mark.parametrize("substeps", [1, 4])
 @pytest.mark.parametrize("impl", draws.IMPLS)
 @pytest.mark.parametrize("reform", [True, False])
-def test_break_times_exponential(x64, impl, reform):
+def test_break_times_exponential(x64, impl, reform, substeps):
     """Stable bonds (which do not reform) at K_r dt = 1e-3 break at exponential times
-    1 - exp(-K_r t) (KS test), with the kinetics' reformation switched on or off."""
+    1 - exp(-K_r t) (KS test), with the kinetics' reformation switched on or off, each
+    step's draws its own or combined from four substeps."""
     p = ng.Params()
     n = 3000
     target = np.log(1e-3 / p.dt)
@@ -155,7 +160,7 @@ def test_break_times_exponential(x64, impl, reform):
     kr = float(np.exp(kinetics.log_rupture_rate(r[:1], lab[:1], p)[0]))
     assert kr * p.dt == pytest.approx(1e-3, rel=1e-6)
     table = _independent_table(n, jnp.float64).replace(labile=lab)
-    _, conn = _run_kinetics(table, r, p, 8000, impl, reform=reform)
+    _, conn = _run_kinetics(table, r, p, 8000, impl, reform=reform, substeps=substeps)
     conn = np.asarray(conn)
     broke = ~conn[-1]
     assert broke.mean() > 0.99

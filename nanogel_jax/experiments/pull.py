@@ -63,6 +63,7 @@ class PairedPull:
     seeds: tuple[int, ...] = tuple(range(8))
     integrator: str = "rk4"
     dt: float = 0.01
+    draw_substeps: int = 1
     max_strain: float = 0.6
     record_strain: float = 0.002
     confirm_strain: float = 0.01
@@ -88,7 +89,18 @@ class PairedPull:
                        record_strain=self.record_strain, confirm_strain=self.confirm_strain)
 
     def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        """The configuration as JSON data (``draw_substeps`` only where it is not 1, so
+        the folders of pulls that drew their own numbers keep their configuration)."""
+        d = json.loads(json.dumps(dataclasses.asdict(self)))
+        if d["draw_substeps"] == 1:
+            del d["draw_substeps"]
+        return d
+
+    @property
+    def setting(self) -> str:
+        """The pull's integrator, step and draws, as results name them."""
+        draws = f" draws of {self.draw_substeps} substeps" if self.draw_substeps > 1 else ""
+        return f"{self.integrator} dt={self.dt:g} float32{draws}"
 
 
 def _members(exp: PairedPull):
@@ -119,7 +131,7 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
     P = jnp.asarray([p for p, _ in members], jnp.float32)
     params = exp.pull_params(P)
     model = make_model(exp.rows, exp.cols, loading="velocity", chemistry=exp.chemistry,
-                       integrator=exp.integrator)
+                       integrator=exp.integrator, draw_substeps=exp.draw_substeps)
     t0 = time.perf_counter()
     if (folder / CHECKPOINT).exists():
         start = load_checkpoint(folder / CHECKPOINT, model, jnp.float32)
@@ -187,7 +199,7 @@ def summarise_pull(exp: PairedPull, records: dict, wall_s: float) -> dict:
     out = {"experiment": exp.to_dict(), "model_speed_d_per_tau": exp.model_speed,
            "units": exp.units, "units_labels": units.labels(exp.units),
            "units_factors": units.factors(exp.units, base),
-           "integrator": f"{exp.integrator} dt={exp.dt:g} float32", "wall_s": wall_s,
+           "integrator": exp.setting, "wall_s": wall_s,
            "versions": io.versions(), "per_P": per_P}
     if len(exp.P) >= 2:
         a, b = exp.P[0], exp.P[1]

@@ -40,15 +40,20 @@ from ..analysis import statistics
 
 PLANS = ("headline", "validation")
 
-FAST = {"integrator": "euler", "dt": 0.04}
+# the fast preset: Euler at 0.04 with the draws of the default's four steps
+FAST = {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}
+# Euler at 0.04 drawing its own numbers (the fast setting of the earlier pulls)
+FAST_OWN_DRAWS = {"integrator": "euler", "dt": 0.04}
 DEFAULT = {"integrator": "rk4", "dt": 0.01}
+FAST_SETTINGS = (FAST, FAST_OWN_DRAWS)
 VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
 DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
 
 
 def _tag(setting):
-    return f"{setting['integrator']}{setting['dt']:g}"
+    k = setting.get("draw_substeps", 1)
+    return f"{setting['integrator']}{setting['dt']:g}" + (f"k{k}" if k > 1 else "")
 
 
 def plans() -> dict:
@@ -56,14 +61,14 @@ def plans() -> dict:
     from .pull import PairedPull
 
     validation = {}
-    for setting in (FAST, DEFAULT):
+    for setting in (*FAST_SETTINGS, DEFAULT):
         for v in VALIDATION_SPEEDS:
             end = DEFAULT_END_STRAIN.get(v, 0.45) if setting is DEFAULT else 0.45
             validation[f"8x10_V{v:g}_{_tag(setting)}"] = PairedPull(
                 8, 10, v, max_strain=end, **setting)
     headline = {}
     for units in ("intra", "bond"):
-        setting = DEFAULT if units == "intra" else FAST
+        setting = DEFAULT if units == "intra" else FAST_OWN_DRAWS
         for chemistry in ("pair", "any"):
             headline[f"12x15_V1e-3{units}_{chemistry}_{_tag(setting)}"] = PairedPull(
                 12, 15, 1e-3, units=units, chemistry=chemistry, max_strain=0.6, **setting)
@@ -146,8 +151,8 @@ def validation_table(folder: Path) -> list[dict]:
     from ..scenes.stretch import summarise
 
     rows = []
-    for v in VALIDATION_SPEEDS:
-        fast, ref = (folder / f"8x10_V{v:g}_{_tag(s)}" for s in (FAST, DEFAULT))
+    for setting, v in ((s, v) for s in FAST_SETTINGS for v in VALIDATION_SPEEDS):
+        fast, ref = (folder / f"8x10_V{v:g}_{_tag(s)}" for s in (setting, DEFAULT))
         if not ((fast / io.RESULT).exists() and (ref / io.RESULT).exists()):
             continue
         rf, rr = io.read_json(fast / io.RESULT), io.read_json(ref / io.RESULT)
@@ -168,7 +173,8 @@ def validation_table(folder: Path) -> list[dict]:
             below = summarise({k: v[sl] for k, v in ra.items()})["strain"][:m] < y
             s_verdict, stress_err, stress_z = stress_verdict(sa[sl, :m], sb[sl, :m], below)
             f_verdict = fracture_verdict(ci)
-            rows.append({"V": v, "P": P, "n_paired": n, "compared_to_strain": end,
+            rows.append({"V": v, "P": P, "draws": _draws(setting), "n_paired": n,
+                         "compared_to_strain": end,
                          "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
                          "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
                          "stress_error_below_yield": stress_err, "stress_error_z": stress_z,
@@ -178,6 +184,12 @@ def validation_table(folder: Path) -> list[dict]:
                          "claim_3_default": claim[1],
                          "wall_s": [rf["wall_s"], rr["wall_s"]]})
     return rows
+
+
+def _draws(setting: dict) -> str:
+    """``shared`` where the fast pull fires its events with the default's random
+    numbers (``draw_substeps``), ``own`` where it draws its own."""
+    return "shared" if setting.get("draw_substeps", 1) > 1 else "own"
 
 
 def _censored(result: dict, P: float, end: float) -> np.ndarray:
@@ -195,14 +207,15 @@ def _paired_at(result: dict, end: float) -> list[float]:
 
 def validation_markdown(folder: Path) -> str:
     """Markdown of :func:`validation_table`."""
-    rows = ["| V (d/tau) | P | eps_b fast / default (to strain) | relative difference, 95% "
-            "interval | fracture strain | stress below yield: largest difference / peak "
-            "(standard errors) | stress | claim 3 fast / default (to strain) | wall "
-            "fast / default |",
-            "|---" * 9 + "|"]
+    rows = ["| fast draws | V (d/tau) | P | eps_b fast / default (to strain) | relative "
+            "difference, 95% interval | fracture strain | stress below yield: largest "
+            "difference / peak (standard errors) | stress | claim 3 fast / default (to "
+            "strain) | wall fast / default |",
+            "|---" * 10 + "|"]
     for r in validation_table(folder):
         rows.append(
-            f"| {r['V']:g} | {r['P']:g} | {r['eps_b_fast']:.3f} / {r['eps_b_default']:.3f} "
+            f"| {r['draws']} | {r['V']:g} | {r['P']:g} | {r['eps_b_fast']:.3f} / "
+            f"{r['eps_b_default']:.3f} "
             f"({r['compared_to_strain']:.2f}) | {100 * r['relative_difference']:+.1f}% "
             f"[{100 * r['ci95'][0]:+.1f}%, {100 * r['ci95'][1]:+.1f}%] | "
             f"{r['fracture_strain']} | {100 * r['stress_error_below_yield']:.1f}% "

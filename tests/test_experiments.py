@@ -128,3 +128,35 @@ def test_stress_verdict_separates_integration_error_from_sampling_noise():
     noisy = ref + 0.03 + rng.normal(0, 0.1, (8, 20))  # 3% off, but 0.035 standard error
     assert stress_verdict(noisy, ref, below)[0] == "unresolved"
     assert stress_verdict(ref, ref, np.zeros(20, bool))[0] == "unresolved"  # no record
+
+
+def test_the_validation_pools_the_seed_blocks_finished_under_both_settings(tmp_path):
+    """A second block of seeds (here the committed 8x10 pulls at 3e-4 d/tau copied as
+    the block of seeds 8-15) joins the comparison once both settings have finished it:
+    16 pairs, the same means, the paired interval of the 16; a block finished under one
+    setting only is left out."""
+    import shutil
+    from pathlib import Path
+
+    from nanogel_jax.experiments.readings import DEFAULT, FAST, _tag, validation_table
+
+    src = Path(__file__).parent.parent / "docs" / "results" / "readings"
+    names = [f"8x10_V0.0003_{_tag(s)}" for s in (FAST, DEFAULT)]
+    for name in names:
+        shutil.copytree(src / name, tmp_path / name)
+    one = [r for r in validation_table(tmp_path) if r["draws"] == "shared"]
+    shutil.copytree(src / names[0], tmp_path / f"{names[0]}_seeds8-15")
+    assert [r["n_paired"] for r in validation_table(tmp_path)] == [r["n_paired"] for r in one]
+    shutil.copytree(src / names[1], tmp_path / f"{names[1]}_seeds8-15")
+    two = validation_table(tmp_path)
+    assert [r["n_paired"] for r in one] == [8, 8] and [r["n_paired"] for r in two] == [16, 16]
+    for a, b in zip(one, two, strict=True):
+        assert b["relative_difference"] == pytest.approx(a["relative_difference"])
+        assert b["eps_b_fast"] == pytest.approx(a["eps_b_fast"])
+    fast, ref = ([x for x in json.loads((tmp_path / n / io.RESULT).read_text())["per_P"]
+                  ["0.8"]["fracture_strain"]] for n in names)
+    end = two[0]["compared_to_strain"]
+    fast, ref = (np.minimum(np.array([np.inf if x is None else x for x in v] * 2), end)
+                 for v in (fast, ref))
+    assert tuple(two[0]["ci95"]) == pytest.approx(_relative_difference(fast, ref)[1])
+    assert two[0]["wall_s"] == pytest.approx([2 * w for w in one[0]["wall_s"]])

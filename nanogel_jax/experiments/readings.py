@@ -49,6 +49,12 @@ FAST_SETTINGS = (FAST, FAST_OWN_DRAWS)
 VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
 DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
+# further seed blocks of the validation, pooled with the plan's eight where finished
+EXTRA_SEEDS = (tuple(range(8, 16)),)
+
+
+def _seeds_suffix(seeds) -> str:
+    return f"_seeds{seeds[0]}-{seeds[-1]}"
 
 
 def _tag(setting):
@@ -66,6 +72,11 @@ def plans() -> dict:
             end = DEFAULT_END_STRAIN.get(v, 0.45) if setting is DEFAULT else 0.45
             validation[f"8x10_V{v:g}_{_tag(setting)}"] = PairedPull(
                 8, 10, v, max_strain=end, **setting)
+    for seeds in EXTRA_SEEDS:  # the preset against the default at the fastest speed
+        for setting in (FAST, DEFAULT):
+            v = VALIDATION_SPEEDS[0]
+            validation[f"8x10_V{v:g}_{_tag(setting)}{_seeds_suffix(seeds)}"] = PairedPull(
+                8, 10, v, max_strain=0.45, seeds=seeds, **setting)
     headline = {}
     for units in ("intra", "bond"):
         setting = DEFAULT if units == "intra" else FAST_OWN_DRAWS
@@ -137,41 +148,74 @@ def stress_verdict(fast, ref, below) -> tuple[str, float, float]:
     return "unresolved", err, z
 
 
+def _blocks(folder: Path, v: float, settings) -> list[list[tuple[dict, dict]]]:
+    """The seed blocks at speed ``v`` finished under every one of ``settings``: per block
+    ``[(result, records) per setting]``, the plan's seeds first, then the extra ones
+    (:data:`EXTRA_SEEDS`)."""
+    out = []
+    for suffix in ("", *(_seeds_suffix(s) for s in EXTRA_SEEDS)):
+        paths = [folder / f"8x10_V{v:g}_{_tag(s)}{suffix}" for s in settings]
+        if all((p / io.RESULT).exists() for p in paths):
+            block = []
+            for p in paths:
+                with np.load(p / "records.npz") as data:
+                    block.append((io.read_json(p / io.RESULT), {k: data[k] for k in data.files}))
+            out.append(block)
+    return out
+
+
+def _of_P(result: dict, records: dict, k: int) -> dict:
+    """Records of the ``k``-th P's members (``member = i_P * n_seeds + i_seed``)."""
+    n = len(result["experiment"]["seeds"])
+    return {name: np.asarray(x)[k * n:(k + 1) * n] for name, x in records.items()}
+
+
+def _pooled(blocks, i: int, P: float, k: int, end: float) -> tuple[np.ndarray, dict]:
+    """Setting ``i``'s fracture strains of ``P`` over all blocks (censored at ``end``)
+    and its records, truncated to the fewest records of any block and setting."""
+    m = min(r[1]["stress"].shape[1] for b in blocks for r in b)
+    eps = np.concatenate([_censored(b[i][0], P, end) for b in blocks])
+    parts = [_of_P(*b[i], k) for b in blocks]
+    return eps, {name: np.concatenate([q[name][:, :m] if np.ndim(q[name]) == 2 else q[name]
+                                       for q in parts]) for name in parts[0]}
+
+
 def validation_table(folder: Path) -> list[dict]:
-    """One row per speed and P: the fast setting against the default.
+    """One row per fast setting, speed and P: the fast setting against the default.
 
     Fracture strains are compared at the common end strain of the two pulls (a member
     unfractured by then counts at it), so a default pull stopped early (cost) still
-    checks the fast one up to its end. Kinetic draws differ between integrators (they
-    are keyed by step), so where bonds break before yield or realisations heal the
-    comparison is statistical: each verdict says ``unresolved`` when the seeds cannot
-    decide it (:func:`fracture_verdict`, :func:`stress_verdict`). Each row also gives
-    the claim-3 statistic (paired difference P = 0.8 minus P = 1) under both settings.
+    checks the fast one up to its end. The seeds of every block finished under both
+    settings are pooled (the plan's eight, then those of :data:`EXTRA_SEEDS`). Under
+    its own draws the fast pull fires its kinetic events with other random numbers
+    than the default, and even with the default's draws (the preset) two trajectories
+    part once an event falls differently, so where bonds break before yield or
+    realisations heal the comparison is statistical: each verdict says ``unresolved``
+    when the seeds cannot decide it (:func:`fracture_verdict`, :func:`stress_verdict`).
+    Each row also gives the claim-3 statistic (paired difference P = 0.8 minus P = 1)
+    under both settings.
     """
     from ..scenes.stretch import summarise
 
     rows = []
     for setting, v in ((s, v) for s in FAST_SETTINGS for v in VALIDATION_SPEEDS):
-        fast, ref = (folder / f"8x10_V{v:g}_{_tag(s)}" for s in (setting, DEFAULT))
-        if not ((fast / io.RESULT).exists() and (ref / io.RESULT).exists()):
+        blocks = _blocks(folder, v, (setting, DEFAULT))
+        if not blocks:
             continue
-        rf, rr = io.read_json(fast / io.RESULT), io.read_json(ref / io.RESULT)
-        with np.load(fast / "records.npz") as a, np.load(ref / "records.npz") as b:
-            ra, rb = ({k: x[k] for k in x.files} for x in (a, b))
-        sa, sb, ea, eb = ra["stress"], rb["stress"], ra["strain"], rb["strain"]
-        n_seeds = len(rf["experiment"]["seeds"])
-        claim_end = float(min(ea[:, -1].max(), eb[:, -1].max()))
-        claim = [_paired_at(r, claim_end) for r in (rf, rr)]
+        rf = blocks[0][0][0]
+        end_of = [[float(r[1]["strain"][:, -1].max()) for r in b] for b in blocks]
+        claim_end = min(min(e) for e in end_of)
+        claim = [_paired_at_pooled(blocks, i, claim_end) for i in (0, 1)]
         for k, P in enumerate(rf["experiment"]["P"]):
-            sl = slice(k * n_seeds, (k + 1) * n_seeds)
-            end = float(min(ea[sl, -1].max(), eb[sl, -1].max()))
-            eps_f, eps_r = (_censored(r, P, end) for r in (rf, rr))
+            end = min(float(min(_of_P(*r, k)["strain"][:, -1].max() for r in b))
+                      for b in blocks)
+            (eps_f, ra), (eps_r, rb) = (_pooled(blocks, i, P, k, end) for i in (0, 1))
             rel, ci, n = _relative_difference(eps_f, eps_r)
-            y = float(np.nanmin(rr["per_P"][f"{P:g}"]["yield_strain"]))
-            m = min(sa.shape[1], sb.shape[1])
+            y = float(np.nanmin(np.concatenate(
+                [b[1][0]["per_P"][f"{P:g}"]["yield_strain"] for b in blocks]).astype(float)))
             # the strain of each record over the members still pulled there
-            below = summarise({k: v[sl] for k, v in ra.items()})["strain"][:m] < y
-            s_verdict, stress_err, stress_z = stress_verdict(sa[sl, :m], sb[sl, :m], below)
+            below = summarise(ra)["strain"] < y
+            s_verdict, stress_err, stress_z = stress_verdict(ra["stress"], rb["stress"], below)
             f_verdict = fracture_verdict(ci)
             rows.append({"V": v, "P": P, "draws": _draws(setting), "n_paired": n,
                          "compared_to_strain": end,
@@ -182,7 +226,7 @@ def validation_table(folder: Path) -> list[dict]:
                          "passes": bool(f_verdict == s_verdict == "passes"),
                          "claim_3_to_strain": claim_end, "claim_3_fast": claim[0],
                          "claim_3_default": claim[1],
-                         "wall_s": [rf["wall_s"], rr["wall_s"]]})
+                         "wall_s": [sum(b[i][0]["wall_s"] for b in blocks) for i in (0, 1)]})
     return rows
 
 
@@ -198,10 +242,13 @@ def _censored(result: dict, P: float, end: float) -> np.ndarray:
     return np.minimum(np.nan_to_num(eps, nan=np.inf), end)
 
 
-def _paired_at(result: dict, end: float) -> list[float]:
-    """Claim 3's paired difference eps_b(0.8) - eps_b(1), mean and standard error, with
-    every fracture strain censored at ``end`` (a lower bound where members outlast it)."""
-    d = statistics.paired(_censored(result, 0.8, end), _censored(result, 1.0, end))
+def _paired_at_pooled(blocks, i: int, end: float) -> list[float]:
+    """Claim 3's paired difference eps_b(0.8) - eps_b(1) under setting ``i`` over all
+    blocks, mean and standard error, with every fracture strain censored at ``end`` (a
+    lower bound where members outlast it)."""
+    a, b = (np.concatenate([_censored(blk[i][0], P, end) for blk in blocks])
+            for P in (0.8, 1.0))
+    d = statistics.paired(a, b)
     return [d["mean"], d["sem"]]
 
 

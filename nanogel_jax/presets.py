@@ -61,8 +61,9 @@ def with_preset(name: str, model, params):
 
 
 def preparation_model(model):
-    """``model`` with the default integrator and draws (the preparation of every preset), made once
-    per model value and cached (``cache``), so a sweep compiles its preparation once."""
+    """``model`` with the default integrator and draws (the preparation of every
+    preset), made once per model value and cached (``cache``), so a sweep compiles its
+    preparation once."""
     default = PRESETS["default"]
     if model.integrator == default["integrator"] and model.draw_substeps == 1:
         return model

@@ -25,14 +25,17 @@ PRESETS = {"default": {"integrator": "rk4", "dt": 0.01, "draw_substeps": 1},
            "fast": {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}}
 
 FAST_VALIDATION = (
-    "fast preset (Euler dt = 0.04, float32; preparation with RK4 dt = 0.01): within 1% of "
-    "RK4 on 5x10 at 2e-3 d/tau; on 8x10 at 3e-4, 1.67e-4 and 1e-4 d/tau the all-stable "
-    "fracture strain within 0.3% and the stress below yield within 1.0% of RK4, the "
-    "healing (P = 0.8) pulls consistent within the resolution of 8 paired seeds; on "
-    "12x15 at 1e-3 d/tau the all-stable fracture strain within 0.3% and its stress below "
-    "yield within 1.3%; at constant stress on 12x15 (6 P x 10 stresses x 8 seeds, 100 "
-    "tau) the same outcome for all 480 realisations, so every p_b equal, fracture times "
-    "within -0.1 +- 1.4 tau (docs/reproduction.md, 'Validation of the fast setting')")
+    "fast preset (Euler dt = 0.04, float32, kinetic events fired with the draws of RK4's "
+    "four steps; preparation with RK4 dt = 0.01): within 1% of RK4 on 5x10 at 2e-3 "
+    "d/tau; on 8x10 at 3e-4, 1.67e-4 and 1e-4 d/tau the all-stable fracture strain at "
+    "RK4's record for every one of 8 paired seeds and its stress below yield within 1.1% "
+    "of the peak, the healing (P = 0.8) fracture strain within 5% at 1.67e-4 (+1.5% "
+    "[-0.8%, +3.8%]), unresolved by 8 seeds at 3e-4 (-0.7% [-5.3%, +3.9%]) and 1e-4 "
+    "(-3.0% [-10.2%, +4.1%]); on 12x15 at 1e-3 d/tau the all-stable fracture strain "
+    "+0.1% [-0.2%, +0.5%], the healing one +2.1% [-1.9%, +6.1%] (unresolved); at "
+    "constant stress on 12x15 (6 P x 10 stresses x 8 seeds, 100 tau) the same outcome "
+    "for all 480 realisations, so every p_b equal, fracture times within -0.35 +- 0.97 "
+    "tau (docs/reproduction.md, 'Validation of the fast setting')")
 
 
 def check_preset(name: str, integrator: str, dt) -> dict:

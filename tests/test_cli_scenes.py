@@ -357,6 +357,8 @@ def test_a_fast_run_that_drew_its_own_numbers_resumes_only_so(tmp_path, capsys):
     assert main([*argv, "--resume"]) == 2
     one_error_line(capsys, "draw_substeps")
     assert main([*argv, "--draw-substeps", "1", "--resume"]) == 0
+    preset = json.loads((out / io.RESULT).read_text())["preset"]
+    assert preset["name"] == "fast" and preset["draw_substeps"] == 1  # not the validated
 
 
 def _realisation_bytes():

@@ -62,13 +62,16 @@ def check_params(params, **sweeps):
 
 def units_record(args, params) -> dict:
     """The reading of ``--units`` for ``result.json``: name, labels, factors to the model;
-    and the integrator preset of a pull where it is not the default."""
-    from ..presets import FAST_VALIDATION
+    and the integrator preset of a pull where it is not the default (with
+    ``draw_substeps`` where it is not the preset's, whose validation then does not apply)."""
+    from ..presets import FAST_VALIDATION, PRESETS
 
     record = {"units": args.units, "unit_labels": units.labels(args.units),
               "unit_factors_to_model": units.factors(args.units, params)}
     if getattr(args, "preset", "default") == "fast":
         record["preset"] = {"name": "fast", "validation": FAST_VALIDATION}
+        if getattr(args, "draw_substeps", None) not in (None, PRESETS["fast"]["draw_substeps"]):
+            record["preset"]["draw_substeps"] = args.draw_substeps  # not the validated draws
     return record
 
 
@@ -252,8 +255,10 @@ def _preset_option(g, phase: str) -> None:
 
     g.add_argument("--preset", choices=sorted(PRESETS), default="default",
                    help=f"integrator of the {phase}: default = RK4, dt = 0.01 tau; fast = "
-                   "explicit Euler, dt = 0.04 tau (about 16x fewer force evaluations); "
-                   "both prepare the sample with the default. Validation: "
+                   "explicit Euler, dt = 0.04 tau (about 16x fewer force evaluations), its "
+                   "kinetic events fired with the draws of RK4's four steps "
+                   "(--draw-substeps 4); both prepare the sample with the default. "
+                   "Validation: "
                    + FAST_VALIDATION.replace("%", "%%"))
 
 

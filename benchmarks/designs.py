@@ -140,7 +140,7 @@ def compare_stretch(fast: dict, default: dict) -> dict:
     means with its 95% interval from the per-seed differences, the verdict of
     ``nanogel readings`` (inside +-5%: passes) and how many seeds fractured at the same
     record strain."""
-    from nanogel_jax.experiments.readings import _relative_difference, fracture_verdict
+    from nanogel_jax.experiments.validation import _relative_difference, fracture_verdict
 
     out = {}
     for P, ref in default["fracture_strain"].items():

@@ -9,12 +9,11 @@ import pytest
 from nanogel_jax import io
 from nanogel_jax.experiments import pull
 from nanogel_jax.experiments.pull import PairedPull, run_pull
-from nanogel_jax.experiments.readings import (
+from nanogel_jax.experiments.readings import plans, stretch_claims
+from nanogel_jax.experiments.validation import (
     _relative_difference,
     fracture_verdict,
-    plans,
     stress_verdict,
-    stretch_claims,
 )
 
 TINY = PairedPull(3, 4, 5e-3, seeds=(0, 1), max_strain=0.1, integrator="euler", dt=0.04)
@@ -138,7 +137,7 @@ def test_the_validation_pools_the_seed_blocks_finished_under_both_settings(tmp_p
     import shutil
     from pathlib import Path
 
-    from nanogel_jax.experiments.readings import DEFAULT, FAST, _tag, validation_table
+    from nanogel_jax.experiments.validation import DEFAULT, FAST, _tag, validation_table
 
     src = Path(__file__).parent.parent / "docs" / "results" / "readings"
     names = [f"8x10_V0.0003_{_tag(s)}" for s in (FAST, DEFAULT)]

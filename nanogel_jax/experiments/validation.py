@@ -1,0 +1,228 @@
+r"""The fast setting against the default on paired pulls: the settings compared, the
+criteria and their verdicts, and the validation table of ``nanogel readings report``.
+
+Criteria: the 95% interval of the relative difference of the mean fracture strain
+(paired by seed, at the common end strain) inside +-:data:`TOLERANCE`, and the mean
+stress below the yield strain within :data:`STRESS_TOLERANCE` of the peak stress
+(:func:`validation_table`). The pulls are those of the ``validation`` plan of
+:mod:`nanogel_jax.experiments.readings`, one folder per setting, speed and seed block.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import io
+from ..analysis import statistics
+
+# the fast preset: Euler at 0.04 with the draws of the default's four steps
+FAST = {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}
+# Euler at 0.04 drawing its own numbers (the fast setting of the earlier pulls)
+FAST_OWN_DRAWS = {"integrator": "euler", "dt": 0.04}
+DEFAULT = {"integrator": "rk4", "dt": 0.01}
+FAST_SETTINGS = (FAST, FAST_OWN_DRAWS)
+VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
+# the default's pull at the slower speeds stops past the all-stable fracture (cost)
+DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
+# further seed blocks of the validation, pooled with the plan's eight where finished
+EXTRA_SEEDS = (tuple(range(8, 16)),)
+
+
+def _seeds_suffix(seeds) -> str:
+    return f"_seeds{seeds[0]}-{seeds[-1]}"
+
+
+def _tag(setting):
+    k = setting.get("draw_substeps", 1)
+    return f"{setting['integrator']}{setting['dt']:g}" + (f"k{k}" if k > 1 else "")
+
+
+def _relative_difference(fast, ref):
+    """Mean of ``fast`` over mean of ``ref`` minus 1, with a 95% interval from the paired
+    per-seed differences (delta method; Student t)."""
+    from scipy import stats
+
+    fast, ref = np.asarray(fast, float), np.asarray(ref, float)
+    ok = np.isfinite(fast) & np.isfinite(ref)
+    fast, ref = fast[ok], ref[ok]
+    n = fast.size
+    if n < 2:
+        return float("nan"), (float("nan"), float("nan")), n
+    m = ref.mean()
+    rel = fast.mean() / m - 1.0
+    d = (fast - ref) / m
+    half = stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n)
+    return float(rel), (float(rel - half), float(rel + half)), n
+
+
+TOLERANCE = 0.05  # fracture strain: relative difference of the means
+STRESS_TOLERANCE = 0.02  # mean stress below yield, over the peak
+
+
+def fracture_verdict(ci) -> str:
+    """``passes`` when the 95% interval of the relative difference lies inside
+    +-:data:`TOLERANCE`, ``fails`` when it lies wholly outside, else ``unresolved``
+    (the interval straddles a bound: more seeds would decide)."""
+    lo, hi = ci
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return "unresolved"
+    if -TOLERANCE <= lo and hi <= TOLERANCE:
+        return "passes"
+    if lo > TOLERANCE or hi < -TOLERANCE:
+        return "fails"
+    return "unresolved"
+
+
+def stress_verdict(fast, ref, below) -> tuple[str, float, float]:
+    """The mean stress below yield, fast against default, per member ``(n, records)``.
+
+    ``passes`` when the largest difference of the mean curves is within
+    :data:`STRESS_TOLERANCE` of the default's peak; ``fails`` when at some record the
+    difference exceeds it by more than 3 standard errors of the paired difference (the
+    kinetic draws differ, so part of a difference is sampling noise; 3, not 2, as the
+    largest of many records is tested); else ``unresolved``. Returns the verdict, the
+    largest difference over the peak, and that difference in standard errors.
+    """
+    peak = float(np.max(np.asarray(ref, float).mean(axis=0)))  # of the whole mean curve
+    fast, ref = np.asarray(fast, float)[:, below], np.asarray(ref, float)[:, below]
+    if fast.size == 0:
+        return "unresolved", float("nan"), float("nan")
+    d = fast - ref
+    dm = np.abs(d.mean(axis=0))
+    se = d.std(axis=0, ddof=1) / math.sqrt(d.shape[0])
+    i = int(np.argmax(dm))
+    err, z = float(dm[i] / peak), float(dm[i] / se[i]) if se[i] > 0 else float("inf")
+    if err <= STRESS_TOLERANCE:
+        return "passes", err, z
+    if np.any(dm - 3 * se > STRESS_TOLERANCE * peak):
+        return "fails", err, z
+    return "unresolved", err, z
+
+
+def _blocks(folder: Path, v: float, settings) -> list[list[tuple[dict, dict]]]:
+    """The seed blocks at speed ``v`` finished under every one of ``settings``: per block
+    ``[(result, records) per setting]``, the plan's seeds first, then the extra ones
+    (:data:`EXTRA_SEEDS`)."""
+    out = []
+    for suffix in ("", *(_seeds_suffix(s) for s in EXTRA_SEEDS)):
+        paths = [folder / f"8x10_V{v:g}_{_tag(s)}{suffix}" for s in settings]
+        if all((p / io.RESULT).exists() for p in paths):
+            block = []
+            for p in paths:
+                with np.load(p / "records.npz") as data:
+                    block.append((io.read_json(p / io.RESULT), {k: data[k] for k in data.files}))
+            out.append(block)
+    return out
+
+
+def _of_P(result: dict, records: dict, k: int) -> dict:
+    """Records of the ``k``-th P's members (``member = i_P * n_seeds + i_seed``)."""
+    n = len(result["experiment"]["seeds"])
+    return {name: np.asarray(x)[k * n:(k + 1) * n] for name, x in records.items()}
+
+
+def _pooled(blocks, i: int, P: float, k: int, end: float) -> tuple[np.ndarray, dict]:
+    """Setting ``i``'s fracture strains of ``P`` over all blocks (censored at ``end``)
+    and its records, truncated to the fewest records of any block and setting."""
+    m = min(r[1]["stress"].shape[1] for b in blocks for r in b)
+    eps = np.concatenate([_censored(b[i][0], P, end) for b in blocks])
+    parts = [_of_P(*b[i], k) for b in blocks]
+    return eps, {name: np.concatenate([q[name][:, :m] if np.ndim(q[name]) == 2 else q[name]
+                                       for q in parts]) for name in parts[0]}
+
+
+def validation_table(folder: Path) -> list[dict]:
+    """One row per fast setting, speed and P: the fast setting against the default.
+
+    Fracture strains are compared at the common end strain of the two pulls (a member
+    unfractured by then counts at it), so a default pull stopped early (cost) still
+    checks the fast one up to its end. The seeds of every block finished under both
+    settings are pooled (the plan's eight, then those of :data:`EXTRA_SEEDS`). Under
+    its own draws the fast pull fires its kinetic events with other random numbers
+    than the default, and even with the default's draws (the preset) two trajectories
+    part once an event falls differently, so where bonds break before yield or
+    realisations heal the comparison is statistical: each verdict says ``unresolved``
+    when the seeds cannot decide it (:func:`fracture_verdict`, :func:`stress_verdict`).
+    Each row also gives the claim-3 statistic (paired difference P = 0.8 minus P = 1)
+    under both settings.
+    """
+    from ..scenes.stretch import summarise
+
+    rows = []
+    for setting, v in ((s, v) for s in FAST_SETTINGS for v in VALIDATION_SPEEDS):
+        blocks = _blocks(folder, v, (setting, DEFAULT))
+        if not blocks:
+            continue
+        rf = blocks[0][0][0]
+        end_of = [[float(r[1]["strain"][:, -1].max()) for r in b] for b in blocks]
+        claim_end = min(min(e) for e in end_of)
+        claim = [_paired_at_pooled(blocks, i, claim_end) for i in (0, 1)]
+        for k, P in enumerate(rf["experiment"]["P"]):
+            end = min(float(min(_of_P(*r, k)["strain"][:, -1].max() for r in b))
+                      for b in blocks)
+            (eps_f, ra), (eps_r, rb) = (_pooled(blocks, i, P, k, end) for i in (0, 1))
+            rel, ci, n = _relative_difference(eps_f, eps_r)
+            y = float(np.nanmin(np.concatenate(
+                [b[1][0]["per_P"][f"{P:g}"]["yield_strain"] for b in blocks]).astype(float)))
+            # the strain of each record over the members still pulled there
+            below = summarise(ra)["strain"] < y
+            s_verdict, stress_err, stress_z = stress_verdict(ra["stress"], rb["stress"], below)
+            f_verdict = fracture_verdict(ci)
+            rows.append({"V": v, "P": P, "draws": _draws(setting), "n_paired": n,
+                         "compared_to_strain": end,
+                         "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
+                         "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
+                         "stress_error_below_yield": stress_err, "stress_error_z": stress_z,
+                         "stress_below_yield": s_verdict,
+                         "passes": bool(f_verdict == s_verdict == "passes"),
+                         "claim_3_to_strain": claim_end, "claim_3_fast": claim[0],
+                         "claim_3_default": claim[1],
+                         "wall_s": [sum(b[i][0]["wall_s"] for b in blocks) for i in (0, 1)]})
+    return rows
+
+
+def _draws(setting: dict) -> str:
+    """``shared`` where the fast pull fires its events with the default's random
+    numbers (``draw_substeps``), ``own`` where it draws its own."""
+    return "shared" if setting.get("draw_substeps", 1) > 1 else "own"
+
+
+def _censored(result: dict, P: float, end: float) -> np.ndarray:
+    """Fracture strains of ``P``'s members, one unfractured by ``end`` counted at it."""
+    eps = np.asarray(result["per_P"][f"{P:g}"]["fracture_strain"], float)
+    return np.minimum(np.nan_to_num(eps, nan=np.inf), end)
+
+
+def _paired_at_pooled(blocks, i: int, end: float) -> list[float]:
+    """Claim 3's paired difference eps_b(0.8) - eps_b(1) under setting ``i`` over all
+    blocks, mean and standard error, with every fracture strain censored at ``end`` (a
+    lower bound where members outlast it)."""
+    a, b = (np.concatenate([_censored(blk[i][0], P, end) for blk in blocks])
+            for P in (0.8, 1.0))
+    d = statistics.paired(a, b)
+    return [d["mean"], d["sem"]]
+
+
+def validation_markdown(folder: Path) -> str:
+    """Markdown of :func:`validation_table`."""
+    rows = ["| fast draws | V (d/tau) | P | eps_b fast / default (to strain) | relative "
+            "difference, 95% interval | fracture strain | stress below yield: largest "
+            "difference / peak (standard errors) | stress | claim 3 fast / default (to "
+            "strain) | wall fast / default |",
+            "|---" * 10 + "|"]
+    for r in validation_table(folder):
+        rows.append(
+            f"| {r['draws']} | {r['V']:g} | {r['P']:g} | {r['eps_b_fast']:.3f} / "
+            f"{r['eps_b_default']:.3f} "
+            f"({r['compared_to_strain']:.2f}) | {100 * r['relative_difference']:+.1f}% "
+            f"[{100 * r['ci95'][0]:+.1f}%, {100 * r['ci95'][1]:+.1f}%] | "
+            f"{r['fracture_strain']} | {100 * r['stress_error_below_yield']:.1f}% "
+            f"({r['stress_error_z']:.1f}) | {r['stress_below_yield']} | "
+            f"{r['claim_3_fast'][0]:+.3f} +- {r['claim_3_fast'][1]:.3f} / "
+            f"{r['claim_3_default'][0]:+.3f} +- {r['claim_3_default'][1]:.3f} "
+            f"({r['claim_3_to_strain']:.2f}) | "
+            f"{r['wall_s'][0] / 60:.0f} / {r['wall_s'][1] / 60:.0f} min |")
+    return "\n".join(rows)

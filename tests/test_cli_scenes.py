@@ -404,3 +404,26 @@ def test_a_memory_budget_that_is_not_a_size_is_refused(capsys):
         main([*WEIBULL, "--memory-budget", "8XB"])
     assert exc.value.code == 2
     assert "memory size" in capsys.readouterr().err
+
+
+def test_each_P_reads_its_records_from_the_part_that_pulled_it(tmp_path):
+    """P values pulled together share one part (``P0.8_1``), P pulled alone have their
+    own (``P0.6``): ``records_by_P`` gives each P its own members, in seed order, and
+    None for a P whose part is not written."""
+    import numpy as np
+
+    from nanogel_jax.scenes.stretch_cli import part_name, records_by_P
+
+    n = 3
+    both = {"fracture_strain": np.arange(2 * n, dtype=float),
+            "strain": np.arange(2 * n * 4, dtype=float).reshape(2 * n, 4)}
+    alone = {"fracture_strain": 10 + np.arange(n, dtype=float),
+             "strain": np.zeros((n, 4))}
+    io.save_part(tmp_path, part_name([0.8, 1.0]), both)
+    io.save_part(tmp_path, part_name([0.6]), alone)
+    got = records_by_P(tmp_path, [0.6, 0.8, 1.0, 0.9], n)
+    np.testing.assert_array_equal(got["0.8"]["fracture_strain"], [0, 1, 2])
+    np.testing.assert_array_equal(got["1"]["fracture_strain"], [3, 4, 5])
+    np.testing.assert_array_equal(got["1"]["strain"], both["strain"][n:])
+    np.testing.assert_array_equal(got["0.6"]["fracture_strain"], [10, 11, 12])
+    assert got["0.9"] is None

@@ -171,18 +171,14 @@ def test_quick_curves_coincide_below_yield(quick_run):
     assert c["holds"], (c["claim"], c["measured"])
 
 
-# Under the default chemistry P(eps) of the dual-crosslinked sample hardly moves during
-# the pull (0.800 -> 0.789 on 12x15, docs/reproduction.md): the model does not reproduce
-# this claim. strict: a pass means the committed report is out of date.
-CLAIM_5_NOT_REPRODUCED = pytest.mark.xfail(
-    strict=True, reason="P(eps) stays near P under the per-pair chemistry")
-
-
 @pytest.mark.slow
-@CLAIM_5_NOT_REPRODUCED
-def test_quick_stable_fraction_falls(quick_run):
+def test_quick_stable_fraction_does_not_fall(quick_run):
+    """Under the default chemistry P(eps) of the dual-crosslinked sample hardly moves
+    during the pull (0.800 -> 0.789 on 12x15, docs/reproduction.md): the model does not
+    reproduce this claim, and the report says so. Its check must be there and read
+    "no"; a "yes" means the committed report is out of date."""
     c = _claim(quick_run, "P(eps) falls")
-    assert c["holds"], (c["claim"], c["measured"])
+    assert c["holds"] is False, (c["claim"], c["measured"])
 
 
 @pytest.mark.slow

@@ -38,6 +38,8 @@ HOLDS = {True: "yes", False: "no", None: "n/a"}  # a claim's verdict, as reporte
 
 def load_results(out: Path) -> dict:
     """Every finished ``result.json``, and the per-realisation records of the stretch."""
+    from ..scenes.stretch_cli import records_by_P
+
     results = {}
     for folder in sorted(p for p in out.iterdir() if p.is_dir()):
         if (folder / io.RESULT).exists():
@@ -48,8 +50,8 @@ def load_results(out: Path) -> dict:
                 "options"]["max_strain"]
     for name in STRETCHES:
         if name in results:
-            results[f"{name}_members"] = {f"{P:g}": io.load_part(out / name, f"P{P:g}")
-                                          for P in results[name]["P"]}
+            n_seeds = len(next(iter(results[name]["seeds"].values())))
+            results[f"{name}_members"] = records_by_P(out / name, results[name]["P"], n_seeds)
     return results
 
 

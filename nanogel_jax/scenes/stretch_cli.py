@@ -3,6 +3,8 @@ movie of the first realisation (:mod:`nanogel_jax.scenes.stretch`)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from .. import io, units
@@ -68,7 +70,7 @@ def stretch_command(args) -> int:
         # a host array: nothing is compiled before a damaged part is found
         p = params.replace(P=np.repeat(group, args.seeds).astype(jnp.result_type(float)))
 
-        name = "P" + "_".join(f"{P:g}" for P in group)
+        name = part_name(group)
 
         def pull(state, group=group, first=first, p=p, name=name):
             # checkpointed after every chunk (the batch, its records and the frames so
@@ -150,6 +152,26 @@ def stretch_command(args) -> int:
     notes.show()
     print(f"wrote {folder / io.RESULT}, {folder / 'stretch.png'}")
     return 0
+
+
+def part_name(group) -> str:
+    """The part of a batch of P values: ``P0.8_1`` for P = 0.8 and 1 pulled together."""
+    return "P" + "_".join(f"{P:g}" for P in group)
+
+
+def records_by_P(folder, Ps, n_seeds: int) -> dict[str, dict | None]:
+    """Each P's per-realisation records (``f"{P:g}"`` -> arrays, ``None`` where not
+    finished) from the parts of a stretch run folder, whichever batch held it (its
+    ``n_seeds`` members at its position in the part's group)."""
+    out: dict[str, dict | None] = {f"{P:g}": None for P in Ps}
+    for path in sorted((Path(folder) / io.PARTS).glob("P*.npz")):
+        group = path.stem[1:].split("_")
+        arrays = io.load_part(folder, path.stem)
+        for k, label in enumerate(group):
+            if label in out:
+                out[label] = {key: v[k * n_seeds:(k + 1) * n_seeds]
+                              for key, v in arrays.items()}
+    return out
 
 
 def _save_frames(path, model, snaps) -> None:

@@ -320,7 +320,8 @@ def summarise(records) -> dict:
 
     def band(name):
         x = np.where(mask, np.asarray(records[name], float), 0.0)
-        mean = x.sum(axis=0) / count
+        # NaN at the records no member was pulled to (all had left)
+        mean = np.where(count > 0, x.sum(axis=0) / np.maximum(count, 1), np.nan)
         var = np.where(mask, (x - mean) ** 2, 0.0).sum(axis=0) / np.maximum(count - 1, 1)
         return mean, np.where(count > 1, np.sqrt(var), 0.0)
 

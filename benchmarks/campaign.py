@@ -65,9 +65,9 @@ def _refusal_tables():
 
 class _Compiles:
     def __init__(self):
-        # jax-md evaluates a few jnp constants when imported: import it first, so what
-        # is counted is the commands themselves
-        import jax_md  # noqa: F401
+        # jax-md's modules evaluate a few jnp constants when imported: import them first,
+        # so what is counted is the commands themselves
+        from nanogel_jax import jaxmd  # noqa: F401
 
         self.count = 0
         jax.monitoring.register_event_duration_secs_listener(self)

@@ -21,15 +21,16 @@ on the host and retries. Nothing is dropped silently.
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition, space
 
 from . import potentials
 from .incident import incident_lists, list_forces
+from .jaxmd import partition, space
 from .lattice import N_PERIM, Topology
 from .state import (
     FORCE_LIST_OVERFLOW,
@@ -96,31 +97,33 @@ def table_from_pairs(
     j = np.concatenate([pairs[:, 1], np.zeros(pad, np.int32)])
     occupied = np.arange(capacity) < n
     is_bond = np.arange(capacity) < len(bonded_pairs)
-    inc, sign, ri, rj, overflow = incident_lists(
-        jnp.asarray(i), jnp.asarray(j), jnp.asarray(occupied), topology.n_perimeter,
-        incident_capacity,
-    )
+    table, overflow, force_overflow = _initial_table(
+        jnp.asarray(i), jnp.asarray(j), jnp.asarray(occupied), jnp.asarray(is_bond),
+        topology.n_perimeter, incident_capacity, jnp.dtype(dtype), force_capacity,
+        force_incident_capacity)
     if bool(overflow):
         raise ValueError(f"incident capacity {incident_capacity} too small for the sample")
-    table = BondTable(
-        i=jnp.asarray(i),
-        j=jnp.asarray(j),
-        occupied=jnp.asarray(occupied),
-        weight=jnp.asarray(is_bond, dtype),
-        labile=jnp.asarray(occupied),
-        bonded=jnp.asarray(is_bond),
-        incident=inc,
-        incident_sign=sign.astype(dtype),
-        rank_i=ri,
-        rank_j=rj,
-    )
-    if force_capacity is None:
-        return table
-    table, overflow = list_forces(table, force_capacity, force_incident_capacity)
-    if bool(overflow):
+    if bool(force_overflow):
         raise ValueError(f"force_capacity {force_capacity} or force_incident_capacity "
                          f"{force_incident_capacity} too small for the sample's bonds")
     return table
+
+
+@functools.partial(jax.jit, static_argnums=(4, 5, 6, 7, 8))
+def _initial_table(i, j, occupied, is_bond, n_perimeter, incident_capacity, dtype,
+                   force_capacity, force_incident_capacity):
+    """The table of :func:`table_from_pairs` from its slot endpoints, with its incident
+    lists and force list, and the two overflow flags: one compiled program per sample
+    shape (integer work; run op by op it compiled some hundred small programs)."""
+    inc, sign, ri, rj, overflow = incident_lists(i, j, occupied, n_perimeter,
+                                                 incident_capacity)
+    table = BondTable(i=i, j=j, occupied=occupied, weight=is_bond.astype(dtype),
+                      labile=occupied, bonded=is_bond, incident=inc,
+                      incident_sign=sign.astype(dtype), rank_i=ri, rank_j=rj)
+    if force_capacity is None:
+        return table, overflow, jnp.array(False)
+    table, force_overflow = list_forces(table, force_capacity, force_incident_capacity)
+    return table, overflow, force_overflow
 
 
 def _with_incident(bonds: BondTable, occupied, **changes):

@@ -208,7 +208,9 @@ def stack_states(states: list[NetworkState]) -> NetworkState:
                     f"state 0 {da}{list(sa or ())}: the realisations of one batch need one "
                     "model (sample, capacities) and one precision, each state unbatched "
                     "(init_state of the same model)")
-    return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+    # stacked on the host: exact, and nothing to compile per leaf and batch size
+    return jax.tree_util.tree_map(
+        lambda *x: jnp.asarray(np.stack([np.asarray(a) for a in x])), *states)
 
 
 def member(states: NetworkState, b: int) -> NetworkState:

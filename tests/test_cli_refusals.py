@@ -31,9 +31,9 @@ def no_compile():
     """Fail a test of this file at once if anything is traced or compiled (a refusal
     comes before; raising stops a run that should have been refused)."""
 
-    # jax-md evaluates a few jnp constants when imported: import it first, so what is
-    # watched is the command itself
-    import jax_md  # noqa: F401
+    # jax-md's modules evaluate a few jnp constants when imported: import them first, so
+    # what is watched is the command itself
+    from nanogel_jax import jaxmd  # noqa: F401
 
     def listener(event, duration, **kwargs):
         if event.startswith("/jax/core/compile"):

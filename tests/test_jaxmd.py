@@ -1,0 +1,27 @@
+"""jax-md's spaces and neighbour lists are loaded without the rest of jax-md
+(nanogel_jax/jaxmd.py), and a later ``import jax_md`` is jax-md whole, sharing them."""
+
+
+def test_a_model_loads_only_the_parts_of_jax_md_it_uses(fresh_python):
+    done = fresh_python(
+        "import sys\n"
+        "import nanogel_jax as ng\n"
+        "model = ng.make_model(2, 3)\n"
+        "ng.init_state(model, 0)\n"
+        "print(sorted(m for m in sys.modules if m.startswith('jax_md')))\n"
+        "from nanogel_jax import candidates\n"
+        "import jax_md\n"
+        "print(jax_md.space is candidates.space, jax_md.partition is candidates.partition,\n"
+        "      callable(jax_md.energy.soft_sphere_pair), 'jax_md.rigid_body' in sys.modules)\n")
+    loaded, whole = done.stdout.strip().splitlines()[-2:]
+    assert loaded == str(["jax_md.dataclasses", "jax_md.partition", "jax_md.space",
+                          "jax_md.util"]), loaded
+    assert whole == "True True True True"
+
+
+def test_jax_md_imported_first_is_used_as_it_is(fresh_python):
+    done = fresh_python(
+        "import jax_md\n"
+        "from nanogel_jax import jaxmd\n"
+        "print(jaxmd.space is jax_md.space, jaxmd.partition is jax_md.partition)\n")
+    assert done.stdout.split()[-2:] == ["True", "True"]

@@ -154,8 +154,34 @@ def test_the_validation_pools_the_seed_blocks_finished_under_both_settings(tmp_p
         assert b["eps_b_fast"] == pytest.approx(a["eps_b_fast"])
     fast, ref = ([x for x in json.loads((tmp_path / n / io.RESULT).read_text())["per_P"]
                   ["0.8"]["fracture_strain"]] for n in names)
-    end = two[0]["compared_to_strain"]
+    end = two[0]["compared_to_strain"]  # finite: some RK4 members outlast the pull
     fast, ref = (np.minimum(np.array([np.inf if x is None else x for x in v] * 2), end)
                  for v in (fast, ref))
     assert tuple(two[0]["ci95"]) == pytest.approx(_relative_difference(fast, ref)[1])
     assert two[0]["wall_s"] == pytest.approx([2 * w for w in one[0]["wall_s"]])
+
+
+def test_a_block_whose_members_all_fractured_censors_nothing(tmp_path):
+    """The committed 3e-4 d/tau blocks: in the second (seeds 8-15) every P = 0.8 member
+    of both settings fractured, so its pulls stopped at their last fracture (about 0.29
+    and 0.36) and censor nothing; the pooled comparison keeps the first block's end
+    (0.46, where RK4 members still held), and every P = 1 member fractured in both."""
+    import shutil
+    from pathlib import Path
+
+    from nanogel_jax.experiments.validation import DEFAULT, FAST, _tag, validation_table
+
+    src = Path(__file__).parent.parent / "docs" / "results" / "readings"
+    for s in (FAST, DEFAULT):
+        shutil.copytree(src / f"8x10_V0.0003_{_tag(s)}", tmp_path / f"8x10_V0.0003_{_tag(s)}")
+    first = [r for r in validation_table(tmp_path) if r["draws"] == "shared"]
+    for s in (FAST, DEFAULT):
+        name = f"8x10_V0.0003_{_tag(s)}_seeds8-15"
+        shutil.copytree(src / name, tmp_path / name)
+        eps = json.loads((src / name / io.RESULT).read_text())["per_P"]["0.8"]["fracture_strain"]
+        assert None not in eps and max(eps) < 0.4
+    pooled = [r for r in validation_table(tmp_path) if r["draws"] == "shared"]
+    assert [r["n_paired"] for r in pooled] == [16, 16]
+    assert pooled[0]["compared_to_strain"] == first[0]["compared_to_strain"] > 0.45
+    assert [r["compared_to_strain"] for r in (first[1], pooled[1])] == [None, None]
+    assert pooled[0]["claim_3_to_strain"] == first[0]["claim_3_to_strain"]

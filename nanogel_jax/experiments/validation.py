@@ -28,7 +28,7 @@ VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
 DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
 # further seed blocks of the validation, pooled with the plan's eight where finished
-EXTRA_SEEDS = (tuple(range(8, 16)),)
+EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in (8, 16, 24))
 
 
 def _seeds_suffix(seeds) -> str:
@@ -137,9 +137,10 @@ def _pooled(blocks, i: int, P: float, k: int, end: float) -> tuple[np.ndarray, d
 def validation_table(folder: Path) -> list[dict]:
     """One row per fast setting, speed and P: the fast setting against the default.
 
-    Fracture strains are compared at the common end strain of the two pulls (a member
-    unfractured by then counts at it), so a default pull stopped early (cost) still
-    checks the fast one up to its end. The seeds of every block finished under both
+    Fracture strains are censored at the earliest end of a pull in which a member
+    outlasted it (a member unfractured by then counts at it; :func:`_censoring`), so a
+    default pull stopped early (cost) still checks the fast one up to its end, and a
+    block whose members all fractured censors nothing. The seeds of every block finished under both
     settings are pooled (the plan's eight, then those of :data:`EXTRA_SEEDS`). Under
     its own draws the fast pull fires its kinetic events with other random numbers
     than the default, and even with the default's draws (the preset) two trajectories
@@ -157,12 +158,12 @@ def validation_table(folder: Path) -> list[dict]:
         if not blocks:
             continue
         rf = blocks[0][0][0]
-        end_of = [[float(r[1]["strain"][:, -1].max()) for r in b] for b in blocks]
-        claim_end = min(min(e) for e in end_of)
+        Ps = rf["experiment"]["P"]
+        claim_end = min(_censoring(*r, k, P) for b in blocks for r in b
+                        for k, P in enumerate(Ps))
         claim = [_paired_at_pooled(blocks, i, claim_end) for i in (0, 1)]
-        for k, P in enumerate(rf["experiment"]["P"]):
-            end = min(float(min(_of_P(*r, k)["strain"][:, -1].max() for r in b))
-                      for b in blocks)
+        for k, P in enumerate(Ps):
+            end = min(_censoring(*r, k, P) for b in blocks for r in b)
             (eps_f, ra), (eps_r, rb) = (_pooled(blocks, i, P, k, end) for i in (0, 1))
             rel, ci, n = _relative_difference(eps_f, eps_r)
             y = float(np.nanmin(np.concatenate(
@@ -172,13 +173,14 @@ def validation_table(folder: Path) -> list[dict]:
             s_verdict, stress_err, stress_z = stress_verdict(ra["stress"], rb["stress"], below)
             f_verdict = fracture_verdict(ci)
             rows.append({"V": v, "P": P, "draws": _draws(setting), "n_paired": n,
-                         "compared_to_strain": end,
+                         "compared_to_strain": _finite_or_none(end),
                          "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
                          "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
                          "stress_error_below_yield": stress_err, "stress_error_z": stress_z,
                          "stress_below_yield": s_verdict,
                          "passes": bool(f_verdict == s_verdict == "passes"),
-                         "claim_3_to_strain": claim_end, "claim_3_fast": claim[0],
+                         "claim_3_to_strain": _finite_or_none(claim_end),
+                         "claim_3_fast": claim[0],
                          "claim_3_default": claim[1],
                          "wall_s": [sum(b[i][0]["wall_s"] for b in blocks) for i in (0, 1)]})
     return rows
@@ -188,6 +190,21 @@ def _draws(setting: dict) -> str:
     """``shared`` where the fast pull fires its events with the default's random
     numbers (``draw_substeps``), ``own`` where it draws its own."""
     return "shared" if setting.get("draw_substeps", 1) > 1 else "own"
+
+
+def _censoring(result: dict, records: dict, k: int, P: float) -> float:
+    """The strain at which a pull censors the fracture strains of ``P`` (its ``k``-th
+    P): the end of its records where a member of ``P`` outlasted the pull, ``inf`` where
+    every one fractured (the pull then stops at the last fracture, and nothing is
+    censored)."""
+    eps = np.asarray(result["per_P"][f"{P:g}"]["fracture_strain"], float)
+    if np.all(np.isfinite(eps)):
+        return np.inf
+    return float(_of_P(result, records, k)["strain"][:, -1].max())
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _censored(result: dict, P: float, end: float) -> np.ndarray:
@@ -217,12 +234,18 @@ def validation_markdown(folder: Path) -> str:
         rows.append(
             f"| {r['draws']} | {r['V']:g} | {r['P']:g} | {r['eps_b_fast']:.3f} / "
             f"{r['eps_b_default']:.3f} "
-            f"({r['compared_to_strain']:.2f}) | {100 * r['relative_difference']:+.1f}% "
+            f"({_to_strain(r['compared_to_strain'])}) | "
+            f"{100 * r['relative_difference']:+.1f}% "
             f"[{100 * r['ci95'][0]:+.1f}%, {100 * r['ci95'][1]:+.1f}%] | "
             f"{r['fracture_strain']} | {100 * r['stress_error_below_yield']:.1f}% "
             f"({r['stress_error_z']:.1f}) | {r['stress_below_yield']} | "
             f"{r['claim_3_fast'][0]:+.3f} +- {r['claim_3_fast'][1]:.3f} / "
             f"{r['claim_3_default'][0]:+.3f} +- {r['claim_3_default'][1]:.3f} "
-            f"({r['claim_3_to_strain']:.2f}) | "
+            f"({_to_strain(r['claim_3_to_strain'])}) | "
             f"{r['wall_s'][0] / 60:.0f} / {r['wall_s'][1] / 60:.0f} min |")
     return "\n".join(rows)
+
+
+def _to_strain(end: float | None) -> str:
+    """The strain a comparison is censored at, or ``fracture`` where none outlasted."""
+    return "fracture" if end is None else f"{end:.2f}"

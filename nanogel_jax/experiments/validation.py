@@ -140,13 +140,14 @@ def validation_table(folder: Path) -> list[dict]:
     Fracture strains are censored at the earliest end of a pull in which a member
     outlasted it (a member unfractured by then counts at it; :func:`_censoring`), so a
     default pull stopped early (cost) still checks the fast one up to its end, and a
-    block whose members all fractured censors nothing. The seeds of every block finished under both
-    settings are pooled (the plan's eight, then those of :data:`EXTRA_SEEDS`). Under
-    its own draws the fast pull fires its kinetic events with other random numbers
-    than the default, and even with the default's draws (the preset) two trajectories
-    part once an event falls differently, so where bonds break before yield or
-    realisations heal the comparison is statistical: each verdict says ``unresolved``
-    when the seeds cannot decide it (:func:`fracture_verdict`, :func:`stress_verdict`).
+    block whose members all fractured censors nothing. The seeds of every block
+    finished under both settings are pooled (the plan's eight, then those of
+    :data:`EXTRA_SEEDS`). Under its own draws the fast pull fires its kinetic events
+    with other random numbers than the default, and even with the default's draws (the
+    preset) two trajectories part once an event falls differently, so where bonds break
+    before yield or realisations heal the comparison is statistical: each verdict says
+    ``unresolved`` when the seeds cannot decide it (:func:`fracture_verdict`,
+    :func:`stress_verdict`).
     Each row also gives the claim-3 statistic (paired difference P = 0.8 minus P = 1)
     under both settings.
     """

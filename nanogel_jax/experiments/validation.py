@@ -226,14 +226,15 @@ def _paired_at_pooled(blocks, i: int, end: float) -> list[float]:
 
 def validation_markdown(folder: Path) -> str:
     """Markdown of :func:`validation_table`."""
-    rows = ["| fast draws | V (d/tau) | P | eps_b fast / default (to strain) | relative "
-            "difference, 95% interval | fracture strain | stress below yield: largest "
+    rows = ["| fast draws | V (d/tau) | P | paired seeds | eps_b fast / default (to strain) "
+            "| relative difference, 95% interval | fracture strain | stress below yield: largest "
             "difference / peak (standard errors) | stress | claim 3 fast / default (to "
             "strain) | wall fast / default |",
-            "|---" * 10 + "|"]
+            "|---" * 11 + "|"]
     for r in validation_table(folder):
         rows.append(
-            f"| {r['draws']} | {r['V']:g} | {r['P']:g} | {r['eps_b_fast']:.3f} / "
+            f"| {r['draws']} | {r['V']:g} | {r['P']:g} | {r['n_paired']} | "
+            f"{r['eps_b_fast']:.3f} / "
             f"{r['eps_b_default']:.3f} "
             f"({_to_strain(r['compared_to_strain'])}) | "
             f"{100 * r['relative_difference']:+.1f}% "

@@ -185,3 +185,32 @@ def test_a_block_whose_members_all_fractured_censors_nothing(tmp_path):
     assert pooled[0]["compared_to_strain"] == first[0]["compared_to_strain"] > 0.45
     assert [r["compared_to_strain"] for r in (first[1], pooled[1])] == [None, None]
     assert pooled[0]["claim_3_to_strain"] == first[0]["claim_3_to_strain"]
+
+
+def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    from nanogel_jax.experiments.validation import (
+        DEFAULT,
+        FAST,
+        _tag,
+        validation_markdown,
+        validation_table,
+    )
+
+    src = Path(__file__).parent.parent / "docs" / "results" / "readings"
+    for s in (FAST, DEFAULT):
+        for suffix in ("", "_seeds8-15"):
+            name = f"8x10_V0.0003_{_tag(s)}{suffix}"
+            shutil.copytree(src / name, tmp_path / name)
+    lines = validation_markdown(tmp_path).splitlines()
+    rows = validation_table(tmp_path)
+    assert len(lines) == 2 + len(rows)
+    cells = [line.count("|") for line in lines]
+    assert len(set(cells)) == 1, cells
+    header = [c.strip() for c in lines[0].split("|")]
+    for line, row in zip(lines[2:], rows, strict=True):
+        values = dict(zip(header, (c.strip() for c in line.split("|")), strict=True))
+        assert values["paired seeds"] == str(row["n_paired"])
+        assert values["fracture strain"] == row["fracture_strain"]

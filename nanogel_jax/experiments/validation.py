@@ -28,7 +28,7 @@ VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
 DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
 # further seed blocks of the validation, pooled with the plan's eight where finished
-EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in (8, 16, 24))
+EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in (8, 16, 24, 32, 40))
 
 
 def _seeds_suffix(seeds) -> str:

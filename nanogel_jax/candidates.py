@@ -185,12 +185,11 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     ci, cj = ci[hit], cj[hit]
 
     # Already in the table? Compare with the kept partners in i's incident list.
-    present = jnp.zeros(C, bool)
-    for m in range(M):
-        s = potentials.take(bonds.incident[m], ci)
-        s_c = jnp.minimum(s, C - 1)
-        partner = jnp.where(bonds.i[s_c] == ci, bonds.j[s_c], bonds.i[s_c])
-        present |= (s < C) & keep[s_c] & (partner == cj)
+    # (M, C) at once: one gather per table column, not M unrolled rows (compile time)
+    s = jnp.take(bonds.incident, ci, axis=1)
+    s_c = jnp.minimum(s, C - 1)
+    partner = jnp.where(bonds.i[s_c] == ci, bonds.j[s_c], bonds.i[s_c])
+    present = jnp.any((s < C) & keep[s_c] & (partner == cj), axis=0)
     new = hit_ok & ~present
 
     K = ci.shape[0]

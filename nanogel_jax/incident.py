@@ -55,8 +55,11 @@ def incident_lists(i, j, occupied, n_perimeter: int, capacity: int):
     key = jnp.where(valid, ends, n_perimeter)
     order = _stable_order(key, n_perimeter + 1)
     sorted_key = key[order]
-    start = jnp.searchsorted(sorted_key, jnp.arange(n_perimeter + 1), side="left")
-    rank_sorted = (jnp.arange(2 * C) - start[sorted_key]).astype(jnp.int32)
+    position = jnp.arange(2 * C, dtype=jnp.int32)
+    # where each key's run starts in the sorted order (a scatter-min: one kernel, not
+    # the loop of a searchsorted)
+    start = jnp.full(n_perimeter + 1, 2 * C, jnp.int32).at[sorted_key].min(position)
+    rank_sorted = position - start[sorted_key]
     rank = jnp.zeros(2 * C, jnp.int32).at[order].set(rank_sorted)
     overflow = jnp.any(valid & (rank >= capacity))
     col = jnp.where(valid & (rank < capacity), ends, n_perimeter)  # out of range: dropped

@@ -153,7 +153,6 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     """
     n_units = positions.shape[0]
     C = bonds.capacity
-    M = bonds.incident_capacity
     px, py = potentials.perimeter_components(positions)
     neighbours = neighbours.update(positions[:, 0, :])
     err = jnp.where(neighbours.did_buffer_overflow, NEIGHBOUR_OVERFLOW, 0)

@@ -7,11 +7,11 @@ and its sum over a per-slot quantity is one 1-D gather per entry
 
 Without excluded volume only a connected or once-bonded slot exerts a force (about half
 of the slots of a prepared sample), so the motion of an integrator with two stages or
-more sums its forces over a shorter list of those slots with incident lists of their own (:func:`force_lists`,
-:func:`force_table`), rebuilt with the incident lists and whenever a step's events bond
-a pair for the first time (:func:`relist_if_changed`). Every node meets its listed slots
-in the order of its full incident list, so a force evaluated alone is bit for bit that
-of the whole table.
+more sums its forces over a shorter list of those slots with incident lists of their own
+(:func:`force_lists`, :func:`force_table`), rebuilt with the incident lists and whenever
+a step's events bond a pair for the first time (:func:`relist_if_changed`). Every node
+meets its listed slots in the order of its full incident list, so a force evaluated
+alone is bit for bit that of the whole table.
 """
 
 from __future__ import annotations

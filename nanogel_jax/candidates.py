@@ -267,16 +267,14 @@ def refresh_members(bonds: BondTable, neighbours, refreshed_at, positions, due, 
 
     The batched form of :func:`refresh_if_moved`. ``refresh_some(rows, bonds,
     neighbours) -> (bonds, neighbours, error_bits)`` refreshes the members ``rows`` (a
-    ``vmap`` of :func:`refresh`) given their tables. One of three branches runs:
-
-    * no member due: nothing;
-    * at most ``group`` due: those members are gathered, refreshed together and written
-      back, so the work is that of ``group`` members, not of the batch (in a batch whose
-      members deform at their own pace, a constant-stress sweep, one or two move on a
-      given step);
-    * more: the whole batch is refreshed and the due members take their new tables (a
-      stretch, whose members move together). A batch of at most ``group`` members has
-      only this branch and the first.
+    ``vmap`` of :func:`refresh`) given their tables. The due members are taken
+    ``group`` at a time, in order, in as many passes as it takes (none when no member
+    is due): each pass gathers its members, refreshes them together and writes them
+    back, so the work is that of the due members, not of the batch (in a batch whose
+    members deform at their own pace, a constant-stress sweep, one or two move on a
+    given step), and one refresh of ``group`` members is the only one compiled. A batch
+    of at most ``group`` members is refreshed whole, the due members taking their new
+    tables.
 
     Each member refreshes at the steps it would alone, with the same numbers.
 
@@ -285,13 +283,27 @@ def refresh_members(bonds: BondTable, neighbours, refreshed_at, positions, due, 
     B = due.shape[0]
     K = max(1, min(int(group), B))
     err0 = jnp.zeros(B, jnp.int32)
+    n_due = jnp.sum(due.astype(jnp.int32))
 
-    def nothing(tables):
-        return (*tables, err0)
+    if B <= K:  # a batch no larger than a group: gathering it would copy it whole
+        def every(tables):
+            nb, nn, e = refresh_some(jnp.arange(B), *tables[:2])
 
-    def some(tables):
-        bonds, neighbours, refreshed_at = tables
-        rows = jnp.nonzero(due, size=K, fill_value=B)[0]  # B: no member (dropped)
+            def pick(old, new):
+                return jnp.where(due.reshape((B,) + (1,) * (old.ndim - 1)), new, old)
+
+            new = jax.tree_util.tree_map(pick, tables, (nb, nn, positions))
+            return (*new, jnp.where(due, e, 0).astype(jnp.int32))
+
+        return jax.lax.cond(n_due > 0, every, lambda t: (*t, err0),
+                            (bonds, neighbours, refreshed_at))
+
+    rank = jnp.cumsum(due.astype(jnp.int32)) - 1  # a due member's place among the due
+
+    def one_pass(carry):
+        bonds, neighbours, refreshed_at, err, done = carry
+        this = due & (rank >= done) & (rank < done + K)
+        rows = jnp.nonzero(this, size=K, fill_value=B)[0]  # B: no member (dropped)
         at = jnp.minimum(rows, B - 1)
         nb, nn, e = refresh_some(at, jax.tree_util.tree_map(lambda x: x[at], bonds),
                                  jax.tree_util.tree_map(lambda x: x[at], neighbours))
@@ -301,23 +313,11 @@ def refresh_members(bonds: BondTable, neighbours, refreshed_at, positions, due, 
 
         return (jax.tree_util.tree_map(put, bonds, nb),
                 jax.tree_util.tree_map(put, neighbours, nn), put(refreshed_at, positions[at]),
-                put(err0, e.astype(jnp.int32)))
+                put(err, e.astype(jnp.int32)), done + K)
 
-    def every(tables):
-        nb, nn, e = refresh_some(jnp.arange(B), *tables[:2])
-
-        def pick(old, new):
-            return jnp.where(due.reshape((B,) + (1,) * (old.ndim - 1)), new, old)
-
-        new = jax.tree_util.tree_map(pick, tables, (nb, nn, positions))
-        return (*new, jnp.where(due, e, 0).astype(jnp.int32))
-
-    n_due = jnp.sum(due.astype(jnp.int32))
-    tables = (bonds, neighbours, refreshed_at)
-    if B <= K:  # a batch no larger than a group: gathering it would copy it whole
-        return jax.lax.cond(n_due > 0, every, nothing, tables)
-    branch = (n_due > 0).astype(jnp.int32) + (n_due > K).astype(jnp.int32)
-    return jax.lax.switch(branch, (nothing, some, every), tables)
+    out = jax.lax.while_loop(lambda c: c[-1] < n_due, one_pass,
+                             (bonds, neighbours, refreshed_at, err0, jnp.int32(0)))
+    return out[:-1]
 
 
 def remove_unit_pair(bonds: BondTable, unit_a, unit_b) -> BondTable:

@@ -3,6 +3,7 @@
 import dataclasses
 
 import numpy as np
+import pytest
 from jax import monitoring
 
 import nanogel_jax as ng
@@ -84,6 +85,7 @@ def test_namespaces_do_not_collide_and_the_size_is_bounded(monkeypatch):
     assert cache.cached(model, "test.a", 1, lambda: "rebuilt") == "rebuilt"
 
 
+@pytest.mark.slow
 def test_nothing_is_written_into_the_model():
     model = ng.make_model(2, 4, loading="stress", integrator="euler")
     fields = set(vars(model)), set(vars(model.topology))

@@ -175,6 +175,7 @@ def test_cycle_of_proposals_forms_a_bond():
         assert ok.sum() == 1
 
 
+@pytest.mark.slow
 def test_dense_formation_fills_every_valence():
     """A compressed lattice with every proposal firing (huge reform rate, no rupture) and
     the tight cap of 2: within a few steps no pair is left with free valence at both ends,

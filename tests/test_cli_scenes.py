@@ -47,6 +47,7 @@ def _numbers(folder):
     return {k: r[k] for k in ("per_P", "sigma", "seeds", "sigma_b_of_P")}
 
 
+@pytest.mark.slow
 def test_resume_after_a_kill_gives_identical_numbers(tmp_path, monkeypatch):
     whole = tmp_path / "whole"
     assert main([*WEIBULL, "--out", str(whole)]) == 0
@@ -76,6 +77,7 @@ STRETCH = ["stretch", "--rows", "2", "--cols", "3", "--n-equilibrate", "0", "--n
            "--P", "1.0", "--seeds", "2", "--record-strain", "0.005", "--max-strain", "0.3"]
 
 
+@pytest.mark.slow
 def test_stretch_in_bond_units_is_the_intra_stretch_at_the_converted_speed(tmp_path):
     """--units bond --speed V pulls at V kappa_inter/kappa d/tau and reports stresses in
     kappa_bond = kappa_inter: kappa/kappa_inter = 6 times the intra numbers."""
@@ -324,6 +326,7 @@ def test_constant_stress_presets_hold_the_same_time():
         creep_config("fast", horizon=0)
 
 
+@pytest.mark.slow
 def test_weibull_fast_preset_holds_100_tau_of_euler_steps(tmp_path):
     """weibull --preset fast: Euler at dt = 0.04 under load for the default 100 tau
     (2500 steps, checks every 50), the preparation at the default dt; the manifest holds
@@ -343,6 +346,7 @@ def test_weibull_fast_preset_holds_100_tau_of_euler_steps(tmp_path):
     assert json.loads((out / io.RESULT).read_text())["per_P"] == r["per_P"]
 
 
+@pytest.mark.slow
 def test_a_fast_run_that_drew_its_own_numbers_resumes_only_so(tmp_path, capsys):
     """A run folder of the fast preset without draw_substeps in its manifest drew its
     own numbers (``--draw-substeps 1``): resuming it under the preset's shared draws is

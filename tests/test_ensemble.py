@@ -132,6 +132,7 @@ def test_sweep_values_reach_each_member_without_recompiling(scene):
     np.testing.assert_array_equal(r.records["strain"][unloaded], r2.records["strain"][unloaded])
 
 
+@pytest.mark.slow
 def test_without_a_stop_every_member_runs_every_step(scene):
     """Records in chunks of compact_every are those of one run over all the steps."""
     model, params = scene

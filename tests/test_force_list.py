@@ -111,8 +111,8 @@ def test_runs_keep_the_list_consistent_with_the_slots(integrator):
             _consistent(ng.member(state, k).bonds)
 
 
-@pytest.mark.parametrize("integrator,uses_list", [("euler", False), ("heun", True),
-                                                  ("rk4", True)])
+@pytest.mark.parametrize("integrator,uses_list", [
+    ("euler", False), pytest.param("heun", True, marks=pytest.mark.slow), ("rk4", True)])
 def test_the_list_is_summed_over_from_two_stages_on(integrator, uses_list):
     """A list emptied by hand (every entry padding) takes the inter-unit forces out of
     a step that sums over it; an Euler step, which sums over the whole table, moves the
@@ -138,6 +138,7 @@ def _with_a_new_bond(state):
                                          bonded=b.bonded.at[fresh].set(True)))
 
 
+@pytest.mark.slow
 def test_a_full_force_list_grows_and_the_run_goes_on(x64):
     """A list with no spare entry overflows when a pair bonds for the first time; the
     driver grows it and the run has the events and (to rounding) the positions of a run
@@ -183,6 +184,7 @@ def test_force_capacities_are_checked(name, value):
         ng.make_model(2, 3, **{name: value})
 
 
+@pytest.mark.slow
 def test_a_state_file_written_without_the_force_list_is_read_with_it(tmp_path):
     """A state file of format 1 (no force list) loads with the list derived from its
     slots, equal to that of the state it was written from."""

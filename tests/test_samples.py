@@ -104,6 +104,7 @@ def test_prepare_refuses_to_replace_a_file_unless_told(tmp_path, capsys):
     assert state_file.read_bytes() == b"keep me"
 
 
+@pytest.mark.slow
 def test_identically_prepared_realisations_are_found_and_reported(tmp_path, capsys):
     """Without a notch, P = 1 draws nothing in the preparation: every seed prepares the
     same network. At P = 0.8 the types differ."""

@@ -150,6 +150,7 @@ def _half_cut(model, params):
                                                                np.asarray(w)[2:]]), cut, state)
 
 
+@pytest.mark.slow
 def test_a_fractured_realisation_leaves_the_pull_with_the_numbers_it_had(monkeypatch):
     """Once its fracture is confirmed a member leaves the pull and the batch shrinks
     (B = 4 -> 2); every record up to its confirmation, and every record of the members

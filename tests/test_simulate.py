@@ -79,6 +79,7 @@ def test_batched_equals_single(small):
                                    rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_member_refreshes_when_it_moves_whatever_its_batchmates_do(small):
     """A realisation batched with a faster-moving one (which triggers the candidate
     refresh of the batch) ends bit for bit where it ends batched alone: it takes a new
@@ -351,6 +352,7 @@ def test_a_traced_cut_off_beyond_the_listed_pairs_warns():
         ng.run(model.replace(reform=False), state, ng.Params(r_cut=2.0), 5)
 
 
+@pytest.mark.slow
 def test_a_state_fitted_to_larger_capacities_runs_the_same_numbers(small):
     """Padding a state to the capacities of a grown one (more slots, incident entries
     and unit neighbours; how a refilled batch takes a newcomer) changes no number."""

@@ -235,9 +235,15 @@ def refresh_if_moved(bonds: BondTable, neighbours, refreshed_at, positions, notc
     Returns ``(bonds, neighbours, refreshed_at, error_bits)``.
     """
     own = moved_half_skin(positions, refreshed_at, skin)
-    moved = own
-    if batch_axis is not None:
-        moved = jax.lax.psum(own.astype(jnp.int32), batch_axis) > 0
+    if batch_axis is None:  # alone: the refresh runs only where its table is taken
+        def refresh_own(args):
+            b, n, err = refresh(args[0], args[1], positions, notch, r_keep, labile_of)
+            return b, n, positions, err.astype(jnp.int32)
+
+        return jax.lax.cond(allowed & own & ~frozen, refresh_own,
+                            lambda args: (*args, jnp.int32(0)),
+                            (bonds, neighbours, refreshed_at))
+    moved = jax.lax.psum(own.astype(jnp.int32), batch_axis) > 0
     keeps = frozen | ~own
 
     def do_refresh(args):

@@ -138,9 +138,9 @@ def make_batch_refresh(model: Model, params_axes, group: int = REFRESH_GROUP):
     ``refresh_error``).
 
     Only the members that have moved more than skin/2 since their last refresh (and are
-    not frozen) are refreshed, each as :func:`make_step` would refresh it alone: up to
-    ``group`` of them gathered into a batch of their own, the whole batch where more are
-    due (``candidates.refresh_members``). ``params_axes``: ``0`` for the fields of
+    not frozen) are refreshed, each as :func:`make_step` would refresh it alone,
+    ``group`` of them at a time gathered into a batch of their own, in as many passes as
+    it takes (``candidates.refresh_members``). ``params_axes``: ``0`` for the fields of
     ``params`` given per member, ``None`` for the shared ones (as ``vmap``'s
     ``in_axes``).
     """

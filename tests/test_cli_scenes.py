@@ -47,7 +47,6 @@ def _numbers(folder):
     return {k: r[k] for k in ("per_P", "sigma", "seeds", "sigma_b_of_P")}
 
 
-@pytest.mark.slow
 def test_resume_after_a_kill_gives_identical_numbers(tmp_path, monkeypatch):
     whole = tmp_path / "whole"
     assert main([*WEIBULL, "--out", str(whole)]) == 0

@@ -184,7 +184,7 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     ci, cj = ci[hit], cj[hit]
 
     # Already in the table? Compare with the kept partners in i's incident list.
-    # (M, C) at once: one gather per table column, not M unrolled rows (compile time)
+    # all M entries at once: one 2-D gather, not M unrolled ones (fewer kernels to compile)
     s = jnp.take(bonds.incident, ci, axis=1)
     s_c = jnp.minimum(s, C - 1)
     partner = jnp.where(bonds.i[s_c] == ci, bonds.j[s_c], bonds.i[s_c])

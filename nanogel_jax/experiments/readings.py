@@ -9,8 +9,10 @@ and the checkpoints of unfinished pulls are committed):
   the default (RK4, :math:`\Delta t = 0.01\tau`) on 8x10 samples at V = 3e-4, 1.67e-4
   and 1e-4 d/tau, 8 paired seeds, P = 0.8 and 1 (the default pull at 1.67e-4 to strain
   0.25 only and at 1e-4 to 0.2, past the all-stable fracture), and further blocks of
-  seeds 8-15 to 40-47 at 3e-4 for the preset and the default. The settings, criteria and the
-  table: :mod:`nanogel_jax.experiments.validation`.
+  seeds 8-15 to 40-47 at 3e-4 for the preset and the default; at 3e-4 the same 48 seeds
+  for Euler at :math:`\Delta t = 0.02\tau` with the default's draws
+  (``validation.FAST_FINE``). The settings, criteria and the table:
+  :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
@@ -41,6 +43,7 @@ from .validation import (
     DEFAULT_END_STRAIN,
     EXTRA_SEEDS,
     FAST,
+    FAST_FINE,
     FAST_OWN_DRAWS,
     FAST_SETTINGS,
     VALIDATION_SPEEDS,
@@ -61,11 +64,17 @@ def plans() -> dict:
             end = DEFAULT_END_STRAIN.get(v, 0.45) if setting is DEFAULT else 0.45
             validation[f"8x10_V{v:g}_{_tag(setting)}"] = PairedPull(
                 8, 10, v, max_strain=end, **setting)
+    v = VALIDATION_SPEEDS[0]
     for seeds in EXTRA_SEEDS:  # the preset against the default at the fastest speed
         for setting in (FAST, DEFAULT):
-            v = VALIDATION_SPEEDS[0]
             validation[f"8x10_V{v:g}_{_tag(setting)}{_seeds_suffix(seeds)}"] = PairedPull(
                 8, 10, v, max_strain=0.45, seeds=seeds, **setting)
+    # the finer fast step at the fastest speed, against the default's pulls above
+    validation[f"8x10_V{v:g}_{_tag(FAST_FINE)}"] = PairedPull(8, 10, v, max_strain=0.45,
+                                                               **FAST_FINE)
+    for seeds in EXTRA_SEEDS:
+        validation[f"8x10_V{v:g}_{_tag(FAST_FINE)}{_seeds_suffix(seeds)}"] = PairedPull(
+            8, 10, v, max_strain=0.45, seeds=seeds, **FAST_FINE)
     headline = {}
     for units in ("intra", "bond"):
         setting = DEFAULT if units == "intra" else FAST_OWN_DRAWS

@@ -22,6 +22,9 @@ from ..analysis import statistics
 FAST = {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}
 # Euler at 0.04 drawing its own numbers (the fast setting of the earlier pulls)
 FAST_OWN_DRAWS = {"integrator": "euler", "dt": 0.04}
+# Euler at half the preset's step with the draws of the default's two steps: the
+# candidate where the preset's pulls part from the default's too often to resolve
+FAST_FINE = {"integrator": "euler", "dt": 0.02, "draw_substeps": 2}
 DEFAULT = {"integrator": "rk4", "dt": 0.01}
 FAST_SETTINGS = (FAST, FAST_OWN_DRAWS)
 VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)

@@ -27,6 +27,8 @@ FAST_OWN_DRAWS = {"integrator": "euler", "dt": 0.04}
 FAST_FINE = {"integrator": "euler", "dt": 0.02, "draw_substeps": 2}
 DEFAULT = {"integrator": "rk4", "dt": 0.01}
 FAST_SETTINGS = (FAST, FAST_OWN_DRAWS)
+# the settings of the table, in its order
+TABLE_SETTINGS = (FAST, FAST_FINE, FAST_OWN_DRAWS)
 VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
 DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
@@ -138,7 +140,8 @@ def _pooled(blocks, i: int, P: float, k: int, end: float) -> tuple[np.ndarray, d
 
 
 def validation_table(folder: Path) -> list[dict]:
-    """One row per fast setting, speed and P: the fast setting against the default.
+    """One row per fast setting (:data:`TABLE_SETTINGS`), speed and P: the fast setting
+    against the default, where both have finished a block.
 
     Fracture strains are censored at the earliest end of a pull in which a member
     outlasted it (a member unfractured by then counts at it; :func:`_censoring`), so a
@@ -157,7 +160,7 @@ def validation_table(folder: Path) -> list[dict]:
     from ..scenes.stretch import summarise
 
     rows = []
-    for setting, v in ((s, v) for s in FAST_SETTINGS for v in VALIDATION_SPEEDS):
+    for setting, v in ((s, v) for s in TABLE_SETTINGS for v in VALIDATION_SPEEDS):
         blocks = _blocks(folder, v, (setting, DEFAULT))
         if not blocks:
             continue
@@ -176,7 +179,8 @@ def validation_table(folder: Path) -> list[dict]:
             below = summarise(ra)["strain"] < y
             s_verdict, stress_err, stress_z = stress_verdict(ra["stress"], rb["stress"], below)
             f_verdict = fracture_verdict(ci)
-            rows.append({"V": v, "P": P, "draws": _draws(setting), "n_paired": n,
+            rows.append({"setting": _label(setting), "V": v, "P": P,
+                         "draws": _draws(setting), "n_paired": n,
                          "compared_to_strain": _finite_or_none(end),
                          "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
                          "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
@@ -188,6 +192,11 @@ def validation_table(folder: Path) -> list[dict]:
                          "claim_3_default": claim[1],
                          "wall_s": [sum(b[i][0]["wall_s"] for b in blocks) for i in (0, 1)]})
     return rows
+
+
+def _label(setting: dict) -> str:
+    """``euler 0.04 shared``: integrator, step and draws of a fast setting."""
+    return f"{setting['integrator']} {setting['dt']:g} {_draws(setting)}"
 
 
 def _draws(setting: dict) -> str:
@@ -229,14 +238,14 @@ def _paired_at_pooled(blocks, i: int, end: float) -> list[float]:
 
 def validation_markdown(folder: Path) -> str:
     """Markdown of :func:`validation_table`."""
-    rows = ["| fast draws | V (d/tau) | P | paired seeds | eps_b fast / default (to strain) "
-            "| relative difference, 95% interval | fracture strain | stress below yield: largest "
-            "difference / peak (standard errors) | stress | claim 3 fast / default (to "
-            "strain) | wall fast / default |",
+    rows = ["| fast setting (draws) | V (d/tau) | P | paired seeds | eps_b fast / default "
+            "(to strain) | relative difference, 95% interval | fracture strain | stress "
+            "below yield: largest difference / peak (standard errors) | stress | claim 3 "
+            "fast / default (to strain) | wall fast / default |",
             "|---" * 11 + "|"]
     for r in validation_table(folder):
         rows.append(
-            f"| {r['draws']} | {r['V']:g} | {r['P']:g} | {r['n_paired']} | "
+            f"| {r['setting']} | {r['V']:g} | {r['P']:g} | {r['n_paired']} | "
             f"{r['eps_b_fast']:.3f} / "
             f"{r['eps_b_default']:.3f} "
             f"({_to_strain(r['compared_to_strain'])}) | "

@@ -69,9 +69,10 @@ def plans() -> dict:
         for setting in (FAST, DEFAULT):
             validation[f"8x10_V{v:g}_{_tag(setting)}{_seeds_suffix(seeds)}"] = PairedPull(
                 8, 10, v, max_strain=0.45, seeds=seeds, **setting)
-    # the finer fast step at the fastest speed, against the default's pulls above
-    validation[f"8x10_V{v:g}_{_tag(FAST_FINE)}"] = PairedPull(8, 10, v, max_strain=0.45,
-                                                               **FAST_FINE)
+    # the finer fast step, against the default's pulls above (to the default's end)
+    for w in VALIDATION_SPEEDS:
+        validation[f"8x10_V{w:g}_{_tag(FAST_FINE)}"] = PairedPull(
+            8, 10, w, max_strain=DEFAULT_END_STRAIN.get(w, 0.45), **FAST_FINE)
     for seeds in EXTRA_SEEDS:
         validation[f"8x10_V{v:g}_{_tag(FAST_FINE)}{_seeds_suffix(seeds)}"] = PairedPull(
             8, 10, v, max_strain=0.45, seeds=seeds, **FAST_FINE)

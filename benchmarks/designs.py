@@ -6,16 +6,19 @@ Usage: ``python benchmarks/designs.py DESIGN [--work DIR] [--out ...json]``
 * ``constant-stress``: ``nanogel weibull`` on 12x15, P = 0.5 .. 1.0 (6 values) x the 10
   default stresses x 8 seeds, horizon 1e4 steps, RK4 dt = 0.01: 4.8e6 sample-steps
   as designed (a realisation that fractures stops costing work, so fewer run).
-* ``constant-stress-fast``: the same with ``--preset fast`` (Euler dt = 0.04, the same
-  100 tau: 2500 steps, checks every 50), compared with the ``constant-stress`` row
+* ``constant-stress-fast``, ``constant-stress-faster``: the same with ``--preset fast``
+  (Euler dt = 0.02, the same 100 tau: 5000 steps, checks every 125) or ``--preset
+  faster`` (Euler dt = 0.04: 2500 steps, checks every 50), compared with the
+  ``constant-stress`` row
   where that design has run: for every (P, stress) the exact 95% binomial interval of
   the default's p_b and whether the fast p_b lies in it, and the maximum-likelihood
   sigma_b of every P from both with their intervals. The two settings prepare the same
   networks (same seeds, same digests, checked) but draw their kinetics at different
   steps, so the comparison is statistical.
-* ``stretch``, ``stretch-fast``: ``nanogel stretch`` on 12x15 at V = 1e-3 d/tau
-  (``--units intra``), P = 0.8 and 1.0 paired, 8 seeds, to strain 0.6, with the
-  default integrator (RK4 dt = 0.01) and with ``--preset fast`` (Euler dt = 0.04); a
+* ``stretch``, ``stretch-fast``, ``stretch-faster``: ``nanogel stretch`` on 12x15 at
+  V = 1e-3 d/tau (``--units intra``), P = 0.8 and 1.0 paired, 8 seeds, to strain 0.6,
+  with the default integrator (RK4 dt = 0.01) and with ``--preset fast`` or ``faster``
+  (compared with the ``stretch`` row, seed by seed); a
   realisation leaves the pull once its fracture is confirmed, so the executed
   sample-steps are those of the realisations while they were pulled.
 * ``stretch-keep-fractured``: the RK4 stretch with ``--keep-fractured``, every
@@ -49,16 +52,17 @@ from throughput import machine  # noqa: E402
 
 from nanogel_jax.cli import main  # noqa: E402
 
+FAST_PRESETS = ("fast", "faster")
 SAMPLE = ["--rows", "12", "--cols", "15", "--no-progress"]
 P_DESIGN = ["--P", "0.5", "--P", "0.6", "--P", "0.7", "--P", "0.8", "--P", "0.9", "--P", "1.0"]
 STRETCH = [*SAMPLE, "--P", "0.8", "--P", "1.0", "--paired", "--seeds", "8", "--units",
            "intra", "--speed", "1e-3", "--max-strain", "0.6"]
 DESIGNS = {
     "constant-stress": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8", "--horizon", "10000"]),
-    "constant-stress-fast": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8", "--preset",
-                                         "fast"]),
+    **{f"constant-stress-{n}": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8",
+                                             "--preset", n]) for n in FAST_PRESETS},
     "stretch": ("stretch", STRETCH),
-    "stretch-fast": ("stretch", [*STRETCH, "--preset", "fast"]),
+    **{f"stretch-{n}": ("stretch", [*STRETCH, "--preset", n]) for n in FAST_PRESETS},
     "stretch-keep-fractured": ("stretch", [*STRETCH, "--keep-fractured"]),
 }
 
@@ -182,8 +186,8 @@ def run(design: str, work: Path, resume: bool) -> dict:
         row["horizon_steps"] = result["horizon_steps"]
         row["preset"] = result.get("preset", {}).get("name", "default")
         row["dt"] = result["params"]["dt"]
-        if design == "constant-stress-fast" and (work / "constant-stress"
-                                                 / "result.json").exists():
+        if design != "constant-stress" and (work / "constant-stress"
+                                            / "result.json").exists():
             row["against_default"] = compare_constant_stress(folder,
                                                              work / "constant-stress")
     else:
@@ -202,7 +206,8 @@ def main_(argv=None) -> int:
     row = run(args.design, Path(args.work), args.resume)
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {"rows": {}}
-    if args.design == "stretch-fast" and "stretch" in data["rows"]:
+    stretch_preset = args.design.startswith("stretch-") and args.design[8:] in FAST_PRESETS
+    if stretch_preset and "stretch" in data["rows"]:
         row["against_default"] = compare_stretch(row, data["rows"]["stretch"])
     data["machine"] = machine()
     data["rows"][args.design] = row
@@ -213,7 +218,7 @@ def main_(argv=None) -> int:
         print(f"| {r['design']} | {r['wall_min']:.1f} | {r['sample_steps']['executed']:.3g} | "
               f"{r['sample_steps_per_s']:.0f} | {r['load_average'][0]:.1f} |")
     c = row.get("against_default")
-    if c and args.design == "stretch-fast":
+    if c and stretch_preset:
         for P, e in c.items():
             print(f"P = {P}: eps_b fast {e['eps_b_fast']:.4f}, default "
                   f"{e['eps_b_default']:.4f}: {100 * e['relative_difference']:+.1f}% "

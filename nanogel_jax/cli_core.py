@@ -59,9 +59,10 @@ def _add_switch(g, name: str, switch) -> None:
     elif switch.preset:  # None stands for the integrator preset's value
         from .presets import PRESETS
 
+        others = ", ".join(f"{p[name]} with --preset {n}" for n, p in PRESETS.items()
+                           if n != "default")
         g.add_argument(flag, type=type(switch.default), default=None, help=switch.help + (
-            f" (default {PRESETS['default'][name]}; {PRESETS['fast'][name]} with --preset "
-            "fast)"))
+            f" (default {PRESETS['default'][name]}; {others})"))
     else:
         g.add_argument(flag, type=type(switch.default), default=switch.default,
                        help=switch.help)

@@ -1,20 +1,21 @@
 r"""Integrator presets of a pull's loading phase.
 
 ``default``: classical RK4 at :math:`\Delta t = 0.01\tau` (docs/model.md, section 1).
-``fast``: explicit Euler at :math:`\Delta t = 0.04\tau`, float32, about 16 times fewer
-force evaluations per unit time, each step firing its kinetic events with the random
-numbers of the default's four steps it spans (``draw_substeps=4``,
-``draws.substep_uniform``), so a fast and a default pull of one seed share their
-randomness (common random numbers) and differ by the integration alone until their
-trajectories part. Under either preset the sample is prepared (equilibrated,
-typed, notched) with the default, so a fast pull starts from the network a default pull
-of the same seed starts from and the two compare seed by seed.
+``fast``: explicit Euler at :math:`\Delta t = 0.02\tau`, float32, 8 times fewer force
+evaluations per unit time, each step firing its kinetic events with the random numbers
+of the default's two steps it spans (``draw_substeps=2``, ``draws.substep_uniform``).
+``faster``: explicit Euler at :math:`\Delta t = 0.04\tau` with the draws of the
+default's four steps, 16 times fewer force evaluations. A fast and a default pull of
+one seed share their randomness (common random numbers) and differ by the integration
+alone until their trajectories part. Under every preset the sample is prepared
+(equilibrated, typed, notched) with the default, so a fast pull starts from the network
+a default pull of the same seed starts from and the two compare seed by seed.
 
-Where the fast preset is validated, against the default on paired seeds (fracture strain
+Where each preset is validated, against the default on paired seeds (fracture strain
 within 5% at a 95% interval, stress below yield within 2% of the peak, p_b(sigma) within
-its binomial interval;
-``nanogel readings run validation``, docs/reproduction.md, "Validation of the fast
-setting"): :data:`FAST_VALIDATION`. Every result that used it records the preset.
+its binomial interval; ``nanogel readings run validation`` and
+``benchmarks/designs.py``, docs/reproduction.md, "Validation of the fast setting"):
+:data:`VALIDATION`. Every result that used a preset records it with its validation.
 """
 
 from __future__ import annotations
@@ -22,20 +23,43 @@ from __future__ import annotations
 from . import cache
 
 PRESETS = {"default": {"integrator": "rk4", "dt": 0.01, "draw_substeps": 1},
-           "fast": {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}}
+           "fast": {"integrator": "euler", "dt": 0.02, "draw_substeps": 2},
+           "faster": {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}}
 
-FAST_VALIDATION = (
-    "fast preset (Euler dt = 0.04, float32, kinetic events fired with the draws of RK4's "
-    "four steps; preparation with RK4 dt = 0.01): within 1% of RK4 on 5x10 at 2e-3 "
-    "d/tau; on 8x10 at 3e-4, 1.67e-4 and 1e-4 d/tau the all-stable fracture strain at "
-    "RK4's record for every one of 8 paired seeds and its stress below yield within 1.1% "
-    "of the peak, the healing (P = 0.8) fracture strain within 5% at 1.67e-4 (+1.5% "
-    "[-0.8%, +3.8%]), unresolved by 48 seeds at 3e-4 (-3.2% [-7.9%, +1.5%]; 39 of 48 "
-    "within 0.025 strain of RK4's, stress below yield within 1.5%) and by 8 at 1e-4 (-3.0% [-10.2%, +4.1%]); on 12x15 at 1e-3 d/tau the all-stable fracture strain "
-    "+0.1% [-0.2%, +0.5%], the healing one +2.1% [-1.9%, +6.1%] (unresolved); at "
-    "constant stress on 12x15 (6 P x 10 stresses x 8 seeds, 100 tau) the same outcome "
-    "for all 480 realisations, so every p_b equal, fracture times within -0.35 +- 0.97 "
-    "tau (docs/reproduction.md, 'Validation of the fast setting')")
+VALIDATION = {
+    "fast": (
+        "fast preset (Euler dt = 0.02, float32, kinetic events fired with the draws of "
+        "RK4's two steps; preparation with RK4 dt = 0.01): on 8x10 at 3e-4 d/tau over 48 "
+        "paired seeds the healing (P = 0.8) fracture strain -0.0% [-1.9%, +1.9%] of RK4's "
+        "(46 of 48 within 0.025 strain), stress below yield within 0.6% of the peak, the "
+        "all-stable pull at RK4's record for every seed (docs/reproduction.md, "
+        "'Validation of the fast setting')"),
+    "faster": (
+        "faster preset (Euler dt = 0.04, float32, kinetic events fired with the draws of "
+        "RK4's four steps; preparation with RK4 dt = 0.01): within 1% of RK4 on 5x10 at "
+        "2e-3 d/tau; on 8x10 at 3e-4, 1.67e-4 and 1e-4 d/tau the all-stable fracture "
+        "strain at RK4's record for every one of 8 paired seeds and its stress below yield "
+        "within 1.1% of the peak, the healing (P = 0.8) fracture strain within 5% at "
+        "1.67e-4 (+1.5% [-0.8%, +3.8%]), unresolved by 48 seeds at 3e-4 (-3.2% [-7.9%, "
+        "+1.5%]; 39 of 48 within 0.025 strain of RK4's, stress below yield within 1.5%) "
+        "and by 8 at 1e-4 (-3.0% [-10.2%, +4.1%]); on 12x15 at 1e-3 d/tau the all-stable "
+        "fracture strain +0.1% [-0.2%, +0.5%], the healing one +2.1% [-1.9%, +6.1%] "
+        "(unresolved); at constant stress on 12x15 (6 P x 10 stresses x 8 seeds, 100 tau) "
+        "the same outcome for all 480 realisations, so every p_b equal, fracture times "
+        "within -0.35 +- 0.97 tau (docs/reproduction.md, 'Validation of the fast "
+        "setting')"),
+}
+
+
+def describe(name: str) -> str:
+    """One line on the preset ``name`` for ``--help``."""
+    p = PRESETS[name]
+    if name == "default":
+        return f"default = RK4, dt = {p['dt']:g} tau"
+    ratio = round(4 * p["dt"] / PRESETS["default"]["dt"])
+    return (f"{name} = explicit Euler, dt = {p['dt']:g} tau ({ratio}x fewer force "
+            f"evaluations), its kinetic events fired with the draws of RK4's "
+            f"{p['draw_substeps']} steps (--draw-substeps {p['draw_substeps']})")
 
 
 def check_preset(name: str, integrator: str, dt) -> dict:

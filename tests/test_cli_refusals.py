@@ -112,7 +112,8 @@ STRETCH_BAD = [
                                                               "--max-strain"]),
     (["--max-strain", "inf"], ["--max-strain", "finite"]),
     (["--record-strain", "nan"], ["--record-strain", "finite"]),
-    (["--preset", "fast", "--dt", "0.02"], ["--preset fast", "--dt 0.04", "leave"]),
+    (["--preset", "fast", "--dt", "0.05"], ["--preset fast", "--dt 0.02", "leave"]),
+    (["--preset", "faster", "--dt", "0.05"], ["--preset faster", "--dt 0.04", "leave"]),
     (["--preset", "fast", "--integrator", "heun"], ["--preset fast", "--integrator euler"]),
 ]
 

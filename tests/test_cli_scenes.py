@@ -198,7 +198,7 @@ def test_stretch_of_two_P_in_one_batch_gives_the_numbers_of_a_batch_per_P(tmp_pa
 
 @pytest.mark.slow  # 25-50 s on 2 cores
 def test_fast_preset_pulls_with_euler_from_the_default_preparation(tmp_path):
-    """--preset fast: the pull runs explicit Euler at dt = 0.04, the preparation RK4 at
+    """--preset fast: the pull runs explicit Euler at dt = 0.02, the preparation RK4 at
     dt = 0.01, so the pull starts from the very network a default pull of the seed starts
     from (identical record strains and P) and result.json names the preset and its validation."""
     import numpy as np
@@ -208,15 +208,15 @@ def test_fast_preset_pulls_with_euler_from_the_default_preparation(tmp_path):
     fast, ref, euler = tmp_path / "fast", tmp_path / "ref", tmp_path / "euler"
     assert main([*argv, "--preset", "fast", "--out", str(fast)]) == 0
     assert main([*argv, "--out", str(ref)]) == 0
-    assert main([*argv, "--integrator", "euler", "--dt", "0.04", "--out", str(euler)]) == 0
+    assert main([*argv, "--integrator", "euler", "--dt", "0.02", "--out", str(euler)]) == 0
     f, r, e = (json.loads((x / io.RESULT).read_text()) for x in (fast, ref, euler))
-    assert f["params"]["dt"] == e["params"]["dt"] == 0.04 and r["params"]["dt"] == 0.01
+    assert f["params"]["dt"] == e["params"]["dt"] == 0.02 and r["params"]["dt"] == 0.01
     assert f["preset"]["name"] == "fast" and "validation" in f["preset"]
     assert "preset" not in r and "preset" not in e
     with np.load(fast / "result.npz") as a, np.load(ref / "result.npz") as b, \
             np.load(euler / "result.npz") as c:
         # the record strains depend on the prepared positions of the clamped edges: equal
-        # in the two pulls from one preparation; preparing with Euler at dt = 0.04 (4x the
+        # in the two pulls from one preparation; preparing with Euler at dt = 0.02 (2x the
         # equilibration time) gives another sample
         np.testing.assert_array_equal(a["P0.8_strain"], b["P0.8_strain"])
         np.testing.assert_array_equal(a["P0.8_P_of_strain"], b["P0.8_P_of_strain"])
@@ -312,35 +312,36 @@ def test_constant_stress_presets_hold_the_same_time():
     from nanogel_jax.scenes.creep import CHECK_TAU, HORIZON_TAU, Creep, creep_config
 
     assert creep_config("default") == Creep() == Creep(horizon=10_000, check_every=250)
-    assert creep_config("fast") == Creep(horizon=2500, check_every=50)
+    assert creep_config("fast") == Creep(horizon=5000, check_every=125)
+    assert creep_config("faster") == Creep(horizon=2500, check_every=50)
     for name in PRESETS:
         c = creep_config(name)
         assert c.horizon * PRESETS[name]["dt"] == pytest.approx(HORIZON_TAU)
         assert c.check_every * PRESETS[name]["dt"] <= CHECK_TAU + 1e-12
-    assert creep_config("fast", horizon=1000) == Creep(horizon=1000, check_every=50)
+    assert creep_config("faster", horizon=1000) == Creep(horizon=1000, check_every=50)
     assert creep_config("default", horizon=700) == Creep(horizon=700, check_every=175)
-    assert creep_config("fast", horizon=97).check_every == 1  # a prime: every step
-    assert creep_config("fast", 400, 200) == Creep(horizon=400, check_every=200)
+    assert creep_config("faster", horizon=97).check_every == 1  # a prime: every step
+    assert creep_config("faster", 400, 200) == Creep(horizon=400, check_every=200)
     with pytest.raises(ValueError, match="horizon"):
         creep_config("fast", horizon=0)
 
 
 @pytest.mark.slow
 def test_weibull_fast_preset_holds_100_tau_of_euler_steps(tmp_path):
-    """weibull --preset fast: Euler at dt = 0.04 under load for the default 100 tau
-    (2500 steps, checks every 50), the preparation at the default dt; the manifest holds
+    """weibull --preset fast: Euler at dt = 0.02 under load for the default 100 tau
+    (5000 steps, checks every 125), the preparation at the default dt; the manifest holds
     the steps, so the run resumes; result.json names the preset."""
     out = tmp_path / "fast"
     argv = ["weibull", *TINY, "--P", "1.0", "--stress", "0.004", "--seeds", "2",
             "--preset", "fast", "--out", str(out)]
     assert main(argv) == 0
     r = json.loads((out / io.RESULT).read_text())
-    assert (r["horizon_steps"], r["check_every_steps"]) == (2500, 50)
-    assert r["params"]["dt"] == 0.04 and r["preset"]["name"] == "fast"
+    assert (r["horizon_steps"], r["check_every_steps"]) == (5000, 125)
+    assert r["params"]["dt"] == 0.02 and r["preset"]["name"] == "fast"
     assert r["preparation"]["dt"] == 0.01
     options = json.loads((out / io.MANIFEST).read_text())["options"]
-    assert (options["horizon"], options["check_every"]) == (2500, 50)
-    assert options["draw_substeps"] == 4  # the default's four steps' draws
+    assert (options["horizon"], options["check_every"]) == (5000, 125)
+    assert options["draw_substeps"] == 2  # the default's two steps' draws
     assert main([*argv, "--resume"]) == 0
     assert json.loads((out / io.RESULT).read_text())["per_P"] == r["per_P"]
 

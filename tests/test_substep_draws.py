@@ -85,7 +85,9 @@ def test_the_preparation_draws_its_own_numbers():
     prep = preparation_model(model)
     assert (prep.integrator, prep.draw_substeps) == ("rk4", 1)
     fast, params = ng.with_preset("fast", ng.make_model(2, 3), ng.Params())
-    assert (fast.integrator, fast.draw_substeps, params.dt) == ("euler", 4, 0.04)
+    assert (fast.integrator, fast.draw_substeps, params.dt) == ("euler", 2, 0.02)
+    faster, params = ng.with_preset("faster", ng.make_model(2, 3), ng.Params())
+    assert (faster.integrator, faster.draw_substeps, params.dt) == ("euler", 4, 0.04)
     with pytest.raises(ValueError, match="preset must be one of"):
         ng.with_preset("fastest", fast, params)
 

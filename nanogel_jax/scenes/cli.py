@@ -64,13 +64,14 @@ def units_record(args, params) -> dict:
     """The reading of ``--units`` for ``result.json``: name, labels, factors to the model;
     and the integrator preset of a pull where it is not the default (with
     ``draw_substeps`` where it is not the preset's, whose validation then does not apply)."""
-    from ..presets import FAST_VALIDATION, PRESETS
+    from ..presets import PRESETS, VALIDATION
 
     record = {"units": args.units, "unit_labels": units.labels(args.units),
               "unit_factors_to_model": units.factors(args.units, params)}
-    if getattr(args, "preset", "default") == "fast":
-        record["preset"] = {"name": "fast", "validation": FAST_VALIDATION}
-        if getattr(args, "draw_substeps", None) not in (None, PRESETS["fast"]["draw_substeps"]):
+    name = getattr(args, "preset", "default")
+    if name != "default":
+        record["preset"] = {"name": name, "validation": VALIDATION[name]}
+        if getattr(args, "draw_substeps", None) not in (None, PRESETS[name]["draw_substeps"]):
             record["preset"]["draw_substeps"] = args.draw_substeps  # not the validated draws
     return record
 
@@ -251,19 +252,18 @@ def config_field(config: type, name: str) -> dataclasses.Field:
 
 
 def _preset_option(g, phase: str) -> None:
-    from ..presets import FAST_VALIDATION, PRESETS
+    from ..presets import PRESETS, VALIDATION, describe
 
-    g.add_argument("--preset", choices=sorted(PRESETS), default="default",
-                   help=f"integrator of the {phase}: default = RK4, dt = 0.01 tau; fast = "
-                   "explicit Euler, dt = 0.04 tau (about 16x fewer force evaluations), its "
-                   "kinetic events fired with the draws of RK4's four steps "
-                   "(--draw-substeps 4); both prepare the sample with the default. "
-                   "Validation: "
-                   + FAST_VALIDATION.replace("%", "%%"))
+    g.add_argument("--preset", choices=list(PRESETS), default="default",
+                   help=f"integrator of the {phase}: "
+                   + "; ".join(describe(n) for n in PRESETS)
+                   + "; every preset prepares the sample with the default. Validation: "
+                   + " ".join(f"{v}." for v in VALIDATION.values()).replace("%", "%%"))
 
 
 def register(sub) -> None:
     from ..cli import Formatter, command_help
+    from ..presets import PRESETS
     from .creep import CHECK_TAU, HORIZON_TAU, Creep, creep_config
     from .rate_cli import rate_sweep_command
     from .stress_cli import creep_command, weibull_command
@@ -302,15 +302,17 @@ def register(sub) -> None:
                 sweep_defaults={"stress": f"{list(DEFAULT_STRESSES)}, see the description"})
         _units_option(p)
         g = p.add_argument_group("constant stress")
-        fast = creep_config("fast")
+        presets = {n: creep_config(n) for n in PRESETS if n != "default"}
         g.add_argument("--horizon", type=int, default=None,
                        help=f"{config_field(Creep, 'horizon').metadata['help']} (default "
                        f"{HORIZON_TAU:g} tau: {Creep.horizon} steps of dt 0.01; "
-                       f"{fast.horizon} under --preset fast)")
+                       + ", ".join(f"{c.horizon} under --preset {n}"
+                                   for n, c in presets.items()) + ")")
         g.add_argument("--check-every", type=int, default=None,
                        help=f"{config_field(Creep, 'check_every').metadata['help']} "
                        f"(default every {CHECK_TAU:g} tau at most: {Creep.check_every} "
-                       f"steps of dt 0.01; {fast.check_every} under --preset fast)")
+                       "steps of dt 0.01; " + ", ".join(f"{c.check_every} under --preset {n}"
+                                                         for n, c in presets.items()) + ")")
         _preset_option(g, "loading")
         g.add_argument("--batch-size", type=int, default=DEFAULT_BATCH,
                        help="realisations run together: the realisations of every P and "

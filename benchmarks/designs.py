@@ -20,7 +20,10 @@ Usage: ``python benchmarks/designs.py DESIGN [--work DIR] [--out ...json]``
   with the default integrator (RK4 dt = 0.01) and with ``--preset fast`` or ``faster``
   (compared with the ``stretch`` row, seed by seed); a
   realisation leaves the pull once its fracture is confirmed, so the executed
-  sample-steps are those of the realisations while they were pulled.
+  sample-steps are those of the realisations while they were pulled. The same with
+  the suffix ``-seeds8-15`` (``--seed0 8``): a second block of seeds; the
+  ``stretch_validation`` entry of the JSON pools each preset's comparison over the
+  blocks both it and the default have run.
 * ``stretch-keep-fractured``: the RK4 stretch with ``--keep-fractured``, every
   realisation pulled until all have fractured (the batch of 16 throughout).
 
@@ -53,6 +56,26 @@ from throughput import machine  # noqa: E402
 from nanogel_jax.cli import main  # noqa: E402
 
 FAST_PRESETS = ("fast", "faster")
+# seed blocks of the stretch: the first eight seeds, then seeds 8-15 (pooled with them)
+STRETCH_BLOCKS = {"": [], "-seeds8-15": ["--seed0", "8"]}
+
+
+def _preset(name: str) -> str:
+    return "" if name == "default" else f"-{name}"
+
+
+def _preset_options(name: str) -> list[str]:
+    return [] if name == "default" else ["--preset", name]
+
+
+def stretch_design(design: str) -> tuple[str, str] | None:
+    """``(preset, block)`` of a stretch design (``stretch-fast-seeds8-15``: ``("fast",
+    "-seeds8-15")``), ``None`` for another design."""
+    for name in ("default", *FAST_PRESETS):
+        for block in STRETCH_BLOCKS:
+            if design == f"stretch{_preset(name)}{block}":
+                return name, block
+    return None
 SAMPLE = ["--rows", "12", "--cols", "15", "--no-progress"]
 P_DESIGN = ["--P", "0.5", "--P", "0.6", "--P", "0.7", "--P", "0.8", "--P", "0.9", "--P", "1.0"]
 STRETCH = [*SAMPLE, "--P", "0.8", "--P", "1.0", "--paired", "--seeds", "8", "--units",
@@ -61,8 +84,8 @@ DESIGNS = {
     "constant-stress": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8", "--horizon", "10000"]),
     **{f"constant-stress-{n}": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8",
                                              "--preset", n]) for n in FAST_PRESETS},
-    "stretch": ("stretch", STRETCH),
-    **{f"stretch-{n}": ("stretch", [*STRETCH, "--preset", n]) for n in FAST_PRESETS},
+    **{f"stretch{_preset(n)}{block}": ("stretch", [*STRETCH, *seed0, *_preset_options(n)])
+       for n in ("default", *FAST_PRESETS) for block, seed0 in STRETCH_BLOCKS.items()},
     "stretch-keep-fractured": ("stretch", [*STRETCH, "--keep-fractured"]),
 }
 
@@ -157,6 +180,24 @@ def compare_stretch(fast: dict, default: dict) -> dict:
     return out
 
 
+def pooled_stretch(rows: dict) -> dict:
+    """Per fast preset, :func:`compare_stretch` over the seed blocks (``STRETCH_BLOCKS``)
+    that both it and the default have run, with the blocks pooled."""
+    out = {}
+    for name in FAST_PRESETS:
+        blocks = [b for b in STRETCH_BLOCKS
+                  if f"stretch{_preset(name)}{b}" in rows and f"stretch{b}" in rows]
+        if not blocks:
+            continue
+        fast, ref = ({"fracture_strain": {P: sum((rows[f"stretch{p}{b}"]["fracture_strain"][P]
+                                                  for b in blocks), [])
+                                          for P in rows[f"stretch{blocks[0]}"]["fracture_strain"]}}
+                     for p in (_preset(name), ""))
+        out[name] = {"blocks": [b or "seeds0-7" for b in blocks],
+                     **compare_stretch(fast, ref)}
+    return out
+
+
 def run(design: str, work: Path, resume: bool) -> dict:
     command, argv = DESIGNS[design]
     folder = work / design
@@ -206,11 +247,14 @@ def main_(argv=None) -> int:
     row = run(args.design, Path(args.work), args.resume)
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {"rows": {}}
-    stretch_preset = args.design.startswith("stretch-") and args.design[8:] in FAST_PRESETS
-    if stretch_preset and "stretch" in data["rows"]:
-        row["against_default"] = compare_stretch(row, data["rows"]["stretch"])
+    stretch = stretch_design(args.design)
+    stretch_preset = stretch is not None and stretch[0] != "default"
+    if stretch_preset and f"stretch{stretch[1]}" in data["rows"]:
+        row["against_default"] = compare_stretch(row, data["rows"][f"stretch{stretch[1]}"])
     data["machine"] = machine()
     data["rows"][args.design] = row
+    if stretch is not None:
+        data["stretch_validation"] = pooled_stretch(data["rows"])
     out.write_text(json.dumps(data, indent=2))
     print("| design | wall (min) | executed sample-steps | sample-steps/s | load |")
     print("|---|---|---|---|---|")
@@ -219,7 +263,9 @@ def main_(argv=None) -> int:
               f"{r['sample_steps_per_s']:.0f} | {r['load_average'][0]:.1f} |")
     c = row.get("against_default")
     if c and stretch_preset:
-        for P, e in c.items():
+        pooled = data["stretch_validation"][stretch[0]]
+        for P, e in [*c.items(), *((f"{P} pooled ({', '.join(pooled['blocks'])})", e)
+                                   for P, e in pooled.items() if P != "blocks")]:
             print(f"P = {P}: eps_b fast {e['eps_b_fast']:.4f}, default "
                   f"{e['eps_b_default']:.4f}: {100 * e['relative_difference']:+.1f}% "
                   f"[{100 * e['ci95'][0]:+.1f}%, {100 * e['ci95'][1]:+.1f}%] {e['verdict']}; "

@@ -137,10 +137,10 @@ def test_the_validation_pools_the_seed_blocks_finished_under_both_settings(tmp_p
     import shutil
     from pathlib import Path
 
-    from nanogel_jax.experiments.validation import DEFAULT, FAST, _tag, validation_table
+    from nanogel_jax.experiments.validation import DEFAULT, FASTER, _tag, validation_table
 
     src = Path(__file__).parent.parent / "docs" / "results" / "readings"
-    names = [f"8x10_V0.0003_{_tag(s)}" for s in (FAST, DEFAULT)]
+    names = [f"8x10_V0.0003_{_tag(s)}" for s in (FASTER, DEFAULT)]
     for name in names:
         shutil.copytree(src / name, tmp_path / name)
     one = [r for r in validation_table(tmp_path) if r["draws"] == "shared"]
@@ -169,13 +169,13 @@ def test_a_block_whose_members_all_fractured_censors_nothing(tmp_path):
     import shutil
     from pathlib import Path
 
-    from nanogel_jax.experiments.validation import DEFAULT, FAST, _tag, validation_table
+    from nanogel_jax.experiments.validation import DEFAULT, FASTER, _tag, validation_table
 
     src = Path(__file__).parent.parent / "docs" / "results" / "readings"
-    for s in (FAST, DEFAULT):
+    for s in (FASTER, DEFAULT):
         shutil.copytree(src / f"8x10_V0.0003_{_tag(s)}", tmp_path / f"8x10_V0.0003_{_tag(s)}")
     first = [r for r in validation_table(tmp_path) if r["draws"] == "shared"]
-    for s in (FAST, DEFAULT):
+    for s in (FASTER, DEFAULT):
         name = f"8x10_V0.0003_{_tag(s)}_seeds8-15"
         shutil.copytree(src / name, tmp_path / name)
         eps = json.loads((src / name / io.RESULT).read_text())["per_P"]["0.8"]["fracture_strain"]
@@ -193,14 +193,14 @@ def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_pa
 
     from nanogel_jax.experiments.validation import (
         DEFAULT,
-        FAST,
+        FASTER,
         _tag,
         validation_markdown,
         validation_table,
     )
 
     src = Path(__file__).parent.parent / "docs" / "results" / "readings"
-    for s in (FAST, DEFAULT):
+    for s in (FASTER, DEFAULT):
         for suffix in ("", "_seeds8-15"):
             name = f"8x10_V0.0003_{_tag(s)}{suffix}"
             shutil.copytree(src / name, tmp_path / name)

@@ -4,15 +4,14 @@ Plans (lists of :class:`~nanogel_jax.experiments.pull.PairedPull`, each into its
 folder under ``--out``, default ``docs/results/readings``, where the finished results
 and the checkpoints of unfinished pulls are committed):
 
-* ``validation``: the fast settings (explicit Euler, :math:`\Delta t = 0.04\tau`,
-  float32, with the default's draws as the preset fires them or with its own) against
-  the default (RK4, :math:`\Delta t = 0.01\tau`) on 8x10 samples at V = 3e-4, 1.67e-4
-  and 1e-4 d/tau, 8 paired seeds, P = 0.8 and 1 (the default pull at 1.67e-4 to strain
-  0.25 only and at 1e-4 to 0.2, past the all-stable fracture), and further blocks of
-  seeds 8-15 to 40-47 at 3e-4 for the preset and the default; at 3e-4 the same 48 seeds
-  for Euler at :math:`\Delta t = 0.02\tau` with the default's draws
-  (``validation.FAST_FINE``). The settings, criteria and the table:
-  :mod:`nanogel_jax.experiments.validation`.
+* ``validation``: the presets ``fast`` and ``faster`` (explicit Euler at
+  :math:`\Delta t = 0.02\tau` and :math:`0.04\tau`, float32, with the default's draws)
+  and Euler at :math:`0.04\tau` drawing its own numbers against the default (RK4,
+  :math:`\Delta t = 0.01\tau`) on 8x10 samples at V = 3e-4, 1.67e-4 and 1e-4 d/tau,
+  8 paired seeds, P = 0.8 and 1 (the default pull at 1.67e-4 to strain 0.25 only and at
+  1e-4 to 0.2, past the all-stable fracture); further blocks of seeds 8-15 to 40-47 at
+  3e-4 for both presets and the default, and of seeds 8-15 at the slower speeds. The
+  settings, criteria and the table: :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
@@ -43,9 +42,9 @@ from .validation import (
     DEFAULT_END_STRAIN,
     EXTRA_SEEDS,
     FAST,
-    FAST_FINE,
-    FAST_OWN_DRAWS,
-    FAST_SETTINGS,
+    FASTER,
+    FASTER_OWN_DRAWS,
+    SLOW_EXTRA_SEEDS,
     VALIDATION_SPEEDS,
     _seeds_suffix,
     _tag,
@@ -59,26 +58,32 @@ def plans() -> dict:
     from .pull import PairedPull
 
     validation = {}
-    for setting in (*FAST_SETTINGS, DEFAULT):
-        for v in VALIDATION_SPEEDS:
-            end = DEFAULT_END_STRAIN.get(v, 0.45) if setting is DEFAULT else 0.45
-            validation[f"8x10_V{v:g}_{_tag(setting)}"] = PairedPull(
-                8, 10, v, max_strain=end, **setting)
+
+    def add(setting, v, seeds=None, end=None):
+        end = DEFAULT_END_STRAIN.get(v, 0.45) if end is None else end
+        suffix, extra = ("", {}) if seeds is None else (_seeds_suffix(seeds), {"seeds": seeds})
+        validation[f"8x10_V{v:g}_{_tag(setting)}{suffix}"] = PairedPull(
+            8, 10, v, max_strain=end, **extra, **setting)
+
+    for setting in (FASTER, FASTER_OWN_DRAWS, DEFAULT):
+        for v in VALIDATION_SPEEDS:  # the fast settings to strain 0.45
+            add(setting, v, end=None if setting is DEFAULT else 0.45)
     v = VALIDATION_SPEEDS[0]
-    for seeds in EXTRA_SEEDS:  # the preset against the default at the fastest speed
-        for setting in (FAST, DEFAULT):
-            validation[f"8x10_V{v:g}_{_tag(setting)}{_seeds_suffix(seeds)}"] = PairedPull(
-                8, 10, v, max_strain=0.45, seeds=seeds, **setting)
-    # the finer fast step, against the default's pulls above (to the default's end)
-    for w in VALIDATION_SPEEDS:
-        validation[f"8x10_V{w:g}_{_tag(FAST_FINE)}"] = PairedPull(
-            8, 10, w, max_strain=DEFAULT_END_STRAIN.get(w, 0.45), **FAST_FINE)
     for seeds in EXTRA_SEEDS:
-        validation[f"8x10_V{v:g}_{_tag(FAST_FINE)}{_seeds_suffix(seeds)}"] = PairedPull(
-            8, 10, v, max_strain=0.45, seeds=seeds, **FAST_FINE)
+        for setting in (FASTER, DEFAULT):
+            add(setting, v, seeds)
+    # the fast preset, against the default's pulls above (to the default's end)
+    for w in VALIDATION_SPEEDS:
+        add(FAST, w)
+    for seeds in EXTRA_SEEDS:
+        add(FAST, v, seeds)
+    for w in VALIDATION_SPEEDS[1:]:  # more seeds at the slower speeds
+        for seeds in SLOW_EXTRA_SEEDS:
+            for setting in (DEFAULT, FAST, FASTER):
+                add(setting, w, seeds)
     headline = {}
     for units in ("intra", "bond"):
-        setting = DEFAULT if units == "intra" else FAST_OWN_DRAWS
+        setting = DEFAULT if units == "intra" else FASTER_OWN_DRAWS
         for chemistry in ("pair", "any"):
             headline[f"12x15_V1e-3{units}_{chemistry}_{_tag(setting)}"] = PairedPull(
                 12, 15, 1e-3, units=units, chemistry=chemistry, max_strain=0.6, **setting)

@@ -17,23 +17,23 @@ import numpy as np
 
 from .. import io
 from ..analysis import statistics
+from ..presets import PRESETS
 
-# the fast preset: Euler at 0.04 with the draws of the default's four steps
-FAST = {"integrator": "euler", "dt": 0.04, "draw_substeps": 4}
-# Euler at 0.04 drawing its own numbers (the fast setting of the earlier pulls)
-FAST_OWN_DRAWS = {"integrator": "euler", "dt": 0.04}
-# Euler at half the preset's step with the draws of the default's two steps: the
-# candidate where the preset's pulls part from the default's too often to resolve
-FAST_FINE = {"integrator": "euler", "dt": 0.02, "draw_substeps": 2}
+# the presets (Euler at 0.02 and 0.04, with the draws of the default's two and four
+# steps) and Euler at 0.04 drawing its own numbers (the fast setting of the earlier pulls)
+FAST = dict(PRESETS["fast"])
+FASTER = dict(PRESETS["faster"])
+FASTER_OWN_DRAWS = {"integrator": "euler", "dt": 0.04}
 DEFAULT = {"integrator": "rk4", "dt": 0.01}
-FAST_SETTINGS = (FAST, FAST_OWN_DRAWS)
 # the settings of the table, in its order
-TABLE_SETTINGS = (FAST, FAST_FINE, FAST_OWN_DRAWS)
+TABLE_SETTINGS = (FAST, FASTER, FASTER_OWN_DRAWS)
 VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
 DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
-# further seed blocks of the validation, pooled with the plan's eight where finished
+# further seed blocks of the validation, pooled with the plan's eight where finished:
+# at the fastest speed, and at the slower ones
 EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in (8, 16, 24, 32, 40))
+SLOW_EXTRA_SEEDS = EXTRA_SEEDS[:1]
 
 
 def _seeds_suffix(seeds) -> str:
@@ -195,8 +195,10 @@ def validation_table(folder: Path) -> list[dict]:
 
 
 def _label(setting: dict) -> str:
-    """``euler 0.04 shared``: integrator, step and draws of a fast setting."""
-    return f"{setting['integrator']} {setting['dt']:g} {_draws(setting)}"
+    """``faster: euler 0.04 shared``: the preset (where the setting is one), integrator,
+    step and draws of a fast setting."""
+    preset = [f"{n}: " for n, p in PRESETS.items() if p == setting]
+    return "".join(preset) + f"{setting['integrator']} {setting['dt']:g} {_draws(setting)}"
 
 
 def _draws(setting: dict) -> str:

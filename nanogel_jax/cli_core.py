@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from . import io
 from .parameters import DEFAULTS, HELP, NAMES, SCENE_SET
+from .presets import PRESETS
 from .switches import MODEL, SAMPLE
 
 PRESET_SWITCHES = tuple(name for name, s in MODEL.items() if s.preset)
@@ -39,7 +40,7 @@ def add_model_options(p: argparse.ArgumentParser, sweep: tuple[str, ...] = (),
         if name in SCENE_SET:
             continue
         multi = name in sweep
-        # --dt: None stands for the default of the integrator preset (0.01; 0.04 fast)
+        # --dt: None stands for the default of the integrator preset (0.01; 0.02 fast)
         unset = multi or name == "dt"
         g.add_argument(
             f"--{name}", type=float, action="append" if multi else "store",
@@ -86,7 +87,12 @@ def _default_text(name: str, multi: bool, sweep_defaults: dict[str, str],
     if multi:
         return f" (repeatable; default {sweep_defaults.get(name, DEFAULTS[name])})"
     if name == "dt":
-        return f" (default {DEFAULTS['dt']:g}" + ("; 0.04 with --preset fast)" if preset else ")")
+        if not preset:
+            return f" (default {DEFAULTS['dt']:g})"
+        fast = ", ".join(f"{p['dt']:g} with --preset {n}" for n, p in PRESETS.items()
+                         if n != "default")
+        return f" (default {DEFAULTS['dt']:g}; {fast})"
+
     return ""
 
 

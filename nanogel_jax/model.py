@@ -81,7 +81,8 @@ class Model:
             (``draws.substep_uniform``): a run at :math:`\\Delta t = k\\,\\Delta t'` fires
             its events with the random numbers a run at :math:`\\Delta t'` of the same
             seed uses, so the two compare seed by seed with common random numbers (the
-            fast preset: Euler at 0.04 with k = 4 against RK4 at 0.01).
+            presets: Euler at 0.02 with k = 2 and at 0.04 with k = 4 against RK4 at
+            0.01).
     """
 
     topology: Topology

@@ -214,3 +214,10 @@ def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_pa
         values = dict(zip(header, (c.strip() for c in line.split("|")), strict=True))
         assert values["paired seeds"] == str(row["n_paired"])
         assert values["fracture strain"] == row["fracture_strain"]
+        assert (values["seeds at the default's record / within 0.025"]
+                == f"{row['same_record']} / {row['near']}")
+        assert 0 <= row["same_record"] <= row["near"] <= row["n_paired"]
+    # the committed all-stable pulls of these blocks fracture at the default's record at
+    # every seed (docs/reproduction.md), the healing ones part at some
+    assert [(r["same_record"], r["near"]) for r in rows if r["P"] == 1] == [(16, 16)]
+    assert [r["same_record"] < r["n_paired"] for r in rows if r["P"] == 0.8] == [True]

@@ -65,6 +65,7 @@ def _relative_difference(fast, ref):
 
 TOLERANCE = 0.05  # fracture strain: relative difference of the means
 STRESS_TOLERANCE = 0.02  # mean stress below yield, over the peak
+NEAR_STRAIN = 0.025  # a seed "near" the default's: fracture strains this close
 
 
 def fracture_verdict(ci) -> str:
@@ -179,8 +180,13 @@ def validation_table(folder: Path) -> list[dict]:
             below = summarise(ra)["strain"] < y
             s_verdict, stress_err, stress_z = stress_verdict(ra["stress"], rb["stress"], below)
             f_verdict = fracture_verdict(ci)
+            apart = np.abs(eps_f - eps_r)
             rows.append({"setting": _label(setting), "V": v, "P": P,
                          "draws": _draws(setting), "n_paired": n,
+                         # less than half a record apart: the same record strain
+                         "same_record": int(np.sum(
+                             apart < 0.5 * rf["experiment"]["record_strain"])),
+                         "near": int(np.sum(apart <= NEAR_STRAIN)),
                          "compared_to_strain": _finite_or_none(end),
                          "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
                          "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
@@ -241,16 +247,18 @@ def _paired_at_pooled(blocks, i: int, end: float) -> list[float]:
 def validation_markdown(folder: Path) -> str:
     """Markdown of :func:`validation_table`."""
     rows = ["| fast setting (draws) | V (d/tau) | P | paired seeds | eps_b fast / default "
-            "(to strain) | relative difference, 95% interval | fracture strain | stress "
+            "(to strain) | seeds at the default's record / within 0.025 | relative "
+            "difference, 95% interval | fracture strain | stress "
             "below yield: largest difference / peak (standard errors) | stress | claim 3 "
             "fast / default (to strain) | wall fast / default |",
-            "|---" * 11 + "|"]
+            "|---" * 12 + "|"]
     for r in validation_table(folder):
         rows.append(
             f"| {r['setting']} | {r['V']:g} | {r['P']:g} | {r['n_paired']} | "
             f"{r['eps_b_fast']:.3f} / "
             f"{r['eps_b_default']:.3f} "
             f"({_to_strain(r['compared_to_strain'])}) | "
+            f"{r['same_record']} / {r['near']} | "
             f"{100 * r['relative_difference']:+.1f}% "
             f"[{100 * r['ci95'][0]:+.1f}%, {100 * r['ci95'][1]:+.1f}%] | "
             f"{r['fracture_strain']} | {100 * r['stress_error_below_yield']:.1f}% "

@@ -66,7 +66,8 @@ def creep_config(preset: str = "default", horizon: int | None = None,
     """The :class:`Creep` of an integrator preset (``nanogel_jax.presets``): ``horizon``
     defaults to :data:`HORIZON_TAU` in the preset's steps, ``check_every`` to the largest
     divisor of the horizon not above :data:`CHECK_TAU` in them (the default preset:
-    10000 and 250 steps of 0.01 tau; the fast preset: 2500 and 50 steps of 0.04 tau)."""
+    10000 and 250 steps of 0.01 tau; ``fast``: 5000 and 125 steps of 0.02 tau;
+    ``faster``: 2500 and 50 steps of 0.04 tau)."""
     from ..presets import PRESETS
 
     dt = PRESETS[preset]["dt"]

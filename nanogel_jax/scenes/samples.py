@@ -38,7 +38,7 @@ REALISATION_OPTIONS = ("seeds", "seed0", "n_equilibrate", "notch")
 N_EQUILIBRATE_HELP = (
     "unloaded equilibration steps of the preparation (default: 100 for <= 50 units, else "
     "1000; at the default dt = 0.01 that is 1 or 10 tau). The preparation runs at --dt "
-    "(at 0.01 under --preset fast), so a smaller --dt shortens it in tau unless "
+    "(at 0.01 under --preset fast or faster), so a smaller --dt shortens it in tau unless "
     "--n-equilibrate is raised with it; the output and result.json state both")
 # Options of `nanogel prepare` that say where to write, not how the file was made.
 _NOT_RECORDED = frozenset({"func", "out", "overwrite", "command", "config"})

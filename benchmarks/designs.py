@@ -193,7 +193,7 @@ def pooled_stretch(rows: dict) -> dict:
                                                   for b in blocks), [])
                                           for P in rows[f"stretch{blocks[0]}"]["fracture_strain"]}}
                      for p in (_preset(name), ""))
-        out[name] = {"blocks": [b or "seeds0-7" for b in blocks],
+        out[name] = {"blocks": [b.lstrip("-") or "seeds0-7" for b in blocks],
                      **compare_stretch(fast, ref)}
     return out
 

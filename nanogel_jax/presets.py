@@ -49,12 +49,12 @@ VALIDATION = {
         "below yield within 1.1% of the peak; the healing (P = 0.8) fracture strain "
         "unresolved by 48 seeds at 3e-4 (-3.2% [-7.9%, +1.5%]; 39 of 48 within 0.025 "
         "strain of RK4's, stress below yield within 1.5%), by 16 at 1.67e-4 (-2.4% "
-        "[-6.9%, +2.2%]) and by 8 at 1e-4 (-3.0% [-10.2%, +4.1%]); on 12x15 at 1e-3 d/tau the "
-        "all-stable fracture strain +0.1% [-0.2%, +0.5%], the healing one +2.1% [-1.9%, "
-        "+6.1%] (unresolved); at constant stress on 12x15 (6 P x 10 stresses x 8 seeds, "
-        "100 tau) the same outcome for all 480 realisations, so every p_b equal, fracture "
-        "times within -0.35 +- 0.97 tau (docs/reproduction.md, 'Validation of the fast "
-        "setting')"),
+        "[-6.9%, +2.2%]) and by 8 at 1e-4 (-3.0% [-10.2%, +4.1%]); on 12x15 at 1e-3 d/tau "
+        "over 16 seeds the healing fracture strain +1.1% [-0.7%, +3.0%] and the "
+        "all-stable one +0.1% [-0.1%, +0.2%] (both pass); at constant stress on 12x15 "
+        "(6 P x 10 stresses x 8 seeds, 100 tau) the same outcome for all 480 "
+        "realisations, so every p_b equal, fracture times within -0.35 +- 0.97 tau "
+        "(docs/reproduction.md, 'Validation of the fast setting')"),
 }
 
 

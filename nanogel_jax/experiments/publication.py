@@ -9,9 +9,10 @@ values, the realisation counts and the horizons, listed in :func:`experiments`.
 Speeds and stresses are stated in the default units reading (``bond``: d/tau_bond,
 sigma/kappa_bond; docs/model.md, Units). The pulls run with the fast preset (explicit
 Euler, dt = 0.02 tau, with the default's draws, prepared with RK4;
-``nanogel_jax/presets.py``), the constant-stress runs with the default RK4. The quick design is the 8x10 variant with fewer realisations;
-the full design is reduced where it must be (stated in ``docs/reproduction.md``): the
-rate sweep runs on the 8x10 sample, with fewer realisations at the two slowest speeds.
+``nanogel_jax/presets.py``), the constant-stress runs with the default RK4. The quick
+design is the 8x10 variant with fewer realisations; the full design is reduced where it
+must be (stated in ``docs/reproduction.md``): the rate sweep runs on the 8x10 sample,
+with fewer realisations at the two slowest speeds.
 
 :func:`run_all` runs one folder per experiment under ``out``. Resumable: a finished
 experiment (its ``result.json`` exists) is skipped, an interrupted one is continued with

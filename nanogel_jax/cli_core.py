@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 from . import io
 from .parameters import DEFAULTS, HELP, NAMES, SCENE_SET
-from .presets import PRESETS
+from .presets import PRESETS, under_presets
 from .switches import MODEL, SAMPLE
 
 PRESET_SWITCHES = tuple(name for name, s in MODEL.items() if s.preset)
@@ -58,12 +58,8 @@ def _add_switch(g, name: str, switch) -> None:
     elif switch.choices is not None:
         g.add_argument(flag, choices=switch.choices, default=switch.default, help=switch.help)
     elif switch.preset:  # None stands for the integrator preset's value
-        from .presets import PRESETS
-
-        others = ", ".join(f"{p[name]} with --preset {n}" for n, p in PRESETS.items()
-                           if n != "default")
         g.add_argument(flag, type=type(switch.default), default=None, help=switch.help + (
-            f" (default {PRESETS['default'][name]}; {others})"))
+            f" (default {PRESETS['default'][name]}; {under_presets(name)})"))
     else:
         g.add_argument(flag, type=type(switch.default), default=switch.default,
                        help=switch.help)
@@ -87,12 +83,8 @@ def _default_text(name: str, multi: bool, sweep_defaults: dict[str, str],
     if multi:
         return f" (repeatable; default {sweep_defaults.get(name, DEFAULTS[name])})"
     if name == "dt":
-        if not preset:
-            return f" (default {DEFAULTS['dt']:g})"
-        fast = ", ".join(f"{p['dt']:g} with --preset {n}" for n, p in PRESETS.items()
-                         if n != "default")
-        return f" (default {DEFAULTS['dt']:g}; {fast})"
-
+        return f" (default {DEFAULTS['dt']:g}" + (f"; {under_presets('dt')})" if preset
+                                                  else ")")
     return ""
 
 

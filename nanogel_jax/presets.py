@@ -58,6 +58,13 @@ VALIDATION = {
 }
 
 
+def under_presets(key: str) -> str:
+    """``"0.02 with --preset fast, 0.04 with --preset faster"``: the value ``key`` of
+    every preset but the default, for the help of an option a preset sets."""
+    return ", ".join(f"{p[key]:g} with --preset {n}" for n, p in PRESETS.items()
+                     if n != "default")
+
+
 def describe(name: str) -> str:
     """One line on the preset ``name`` for ``--help``."""
     p = PRESETS[name]

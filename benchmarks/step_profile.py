@@ -99,9 +99,17 @@ def summarise(rounds: list[dict]) -> dict:
     return best
 
 
-def git_commit(root: Path) -> str:
-    return subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-                          capture_output=True, text=True).stdout.strip()
+def checkout_name(root: Path) -> str:
+    """The checkout's commit, marked ``+modified`` when its tracked files differ from it."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True,
+                              text=True).stdout.strip()
+
+    commit = git("rev-parse", "--short", "HEAD")
+    if not commit:
+        return str(root)
+    return commit + ("+modified" if git("status", "--porcelain", "--untracked-files=no")
+                     else "")
 
 
 def main():
@@ -121,8 +129,9 @@ def main():
     for root in roots:
         rounds = runs[str(root)]
         best = summarise(rounds)
-        rows[git_commit(root) or str(root)] = {"root": str(root), "best": best,
-                                               "rounds": rounds}
+        name = checkout_name(root)
+        rows[name if name not in rows else str(root)] = {"root": str(root), "best": best,
+                                                         "rounds": rounds}
     parts = ("step_us", "forces_us", "kinetics_us", "refresh_us",
              "integrator_bookkeeping_us", "floor_force_eval_us", "run_steps_per_s",
              "kernels_per_step")

@@ -10,8 +10,8 @@ and the checkpoints of unfinished pulls are committed):
   :math:`\Delta t = 0.01\tau`) on 8x10 samples at V = 3e-4, 1.67e-4 and 1e-4 d/tau,
   8 paired seeds, P = 0.8 and 1 (the default pull at 1.67e-4 to strain 0.25 only and at
   1e-4 to 0.2, past the all-stable fracture); further blocks of seeds 8-15 to 40-47 at
-  3e-4 for both presets and the default, and of seeds 8-15 and 16-23 at the slower
-  speeds. The
+  3e-4 for both presets and the default, of seeds 8-15 and 16-23 at the slower
+  speeds and of seeds 24-31 at 1.67e-4. The
   settings, criteria and the table: :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each

@@ -33,7 +33,7 @@ DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
 # further seed blocks of the validation, pooled with the plan's eight where finished:
 # at the fastest speed, and at each of the slower ones
 EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in (8, 16, 24, 32, 40))
-SLOW_EXTRA_SEEDS = {1.67e-4: EXTRA_SEEDS[:2], 1e-4: EXTRA_SEEDS[:2]}
+SLOW_EXTRA_SEEDS = {1.67e-4: EXTRA_SEEDS[:3], 1e-4: EXTRA_SEEDS[:2]}
 
 
 def _seeds_suffix(seeds) -> str:

@@ -11,8 +11,10 @@ and the checkpoints of unfinished pulls are committed):
   8 paired seeds, P = 0.8 and 1 (the default pull at 1.67e-4 to strain 0.25 only and at
   1e-4 to 0.2, past the all-stable fracture); further blocks of seeds 8-15 to 40-47 at
   3e-4 for both presets and the default, of seeds 8-15 and 16-23 at the slower
-  speeds and of seeds 24-31 at 1.67e-4. The
-  settings, criteria and the table: :mod:`nanogel_jax.experiments.validation`.
+  speeds and of seeds 24-31 at 1.67e-4; the preset ``fast`` alone against the default
+  at the faster speeds of the scenes on 8x10, 1.67e-3 d/tau (the rate sweep's fastest)
+  and 1e-3 d/tau, seeds 0-15 and 0-23, to strain 0.45. The settings, criteria and the table:
+  :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
@@ -46,6 +48,8 @@ from .validation import (
     FASTER,
     FASTER_OWN_DRAWS,
     SLOW_EXTRA_SEEDS,
+    SWEEP_EXTRA_SEEDS,
+    SWEEP_SPEEDS,
     VALIDATION_SPEEDS,
     _seeds_suffix,
     _tag,
@@ -81,6 +85,10 @@ def plans() -> dict:
     for w in VALIDATION_SPEEDS[1:]:  # more seeds at the slower speeds
         for seeds in SLOW_EXTRA_SEEDS[w]:
             for setting in (DEFAULT, FAST, FASTER):
+                add(setting, w, seeds)
+    for w in SWEEP_SPEEDS:  # the fast preset at the rate sweep's upper speeds
+        for seeds in (None, *SWEEP_EXTRA_SEEDS[w]):
+            for setting in (DEFAULT, FAST):
                 add(setting, w, seeds)
     headline = {}
     for units in ("intra", "bond"):

@@ -34,6 +34,10 @@ DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
 # at the fastest speed, and at each of the slower ones
 EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in (8, 16, 24, 32, 40))
 SLOW_EXTRA_SEEDS = {1.67e-4: EXTRA_SEEDS[:3], 1e-4: EXTRA_SEEDS[:2]}
+# faster pulls of 8x10 (d/tau): the rate sweep's fastest (1e-2 d/tau_bond) and the
+# stretch's 1e-3 d/tau; the fast preset only, over the plan's seeds and more blocks
+SWEEP_SPEEDS = (1.67e-3, 1e-3)
+SWEEP_EXTRA_SEEDS = {1.67e-3: EXTRA_SEEDS[:1], 1e-3: EXTRA_SEEDS[:2]}
 
 
 def _seeds_suffix(seeds) -> str:
@@ -161,7 +165,8 @@ def validation_table(folder: Path) -> list[dict]:
     from ..scenes.stretch import summarise
 
     rows = []
-    for setting, v in ((s, v) for s in TABLE_SETTINGS for v in VALIDATION_SPEEDS):
+    for setting, v in ((s, v) for s in TABLE_SETTINGS
+                       for v in (*SWEEP_SPEEDS, *VALIDATION_SPEEDS)):
         blocks = _blocks(folder, v, (setting, DEFAULT))
         if not blocks:
             continue

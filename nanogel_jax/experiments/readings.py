@@ -12,9 +12,9 @@ and the checkpoints of unfinished pulls are committed):
   1e-4 to 0.2, past the all-stable fracture); further blocks of seeds 8-15 to 40-47 at
   3e-4 for both presets and the default, of seeds 8-15 and 16-23 at the slower
   speeds and of seeds 24-31 at 1.67e-4; the preset ``fast`` alone against the default
-  at the faster speeds of the scenes on 8x10, 1.67e-3 d/tau (the rate sweep's fastest)
-  and 1e-3 d/tau, seeds 0-15 and 0-23, to strain 0.45. The settings, criteria and the table:
-  :mod:`nanogel_jax.experiments.validation`.
+  at the faster speeds of the scenes on 8x10, 1.67e-3 d/tau (the rate sweep's fastest;
+  seeds 0-15) and 1e-3 d/tau (seeds 0-39), to strain 0.45. The settings, criteria and
+  the table: :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
@@ -86,7 +86,7 @@ def plans() -> dict:
         for seeds in SLOW_EXTRA_SEEDS[w]:
             for setting in (DEFAULT, FAST, FASTER):
                 add(setting, w, seeds)
-    for w in SWEEP_SPEEDS:  # the fast preset at the rate sweep's upper speeds
+    for w in SWEEP_SPEEDS:  # the fast preset at the scenes' faster pulls
         for seeds in (None, *SWEEP_EXTRA_SEEDS[w]):
             for setting in (DEFAULT, FAST):
                 add(setting, w, seeds)

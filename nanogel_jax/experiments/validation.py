@@ -37,7 +37,7 @@ SLOW_EXTRA_SEEDS = {1.67e-4: EXTRA_SEEDS[:3], 1e-4: EXTRA_SEEDS[:2]}
 # faster pulls of 8x10 (d/tau): the rate sweep's fastest (1e-2 d/tau_bond) and the
 # stretch's 1e-3 d/tau; the fast preset only, over the plan's seeds and more blocks
 SWEEP_SPEEDS = (1.67e-3, 1e-3)
-SWEEP_EXTRA_SEEDS = {1.67e-3: EXTRA_SEEDS[:1], 1e-3: EXTRA_SEEDS[:2]}
+SWEEP_EXTRA_SEEDS = {1.67e-3: EXTRA_SEEDS[:1], 1e-3: EXTRA_SEEDS[:4]}
 
 
 def _seeds_suffix(seeds) -> str:

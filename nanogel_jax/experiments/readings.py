@@ -13,7 +13,7 @@ and the checkpoints of unfinished pulls are committed):
   3e-4 for both presets and the default, of seeds 8-15 and 16-23 at the slower
   speeds and of seeds 24-31 at 1.67e-4; the preset ``fast`` alone against the default
   at the faster speeds of the scenes on 8x10, 1.67e-3 d/tau (the rate sweep's fastest;
-  seeds 0-15) and 1e-3 d/tau (seeds 0-39), to strain 0.45. The settings, criteria and
+  seeds 0-15) and 1e-3 d/tau (seeds 0-87), to strain 0.45. The settings, criteria and
   the table: :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
@@ -43,11 +43,10 @@ from ..analysis import statistics
 from .validation import (
     DEFAULT,
     DEFAULT_END_STRAIN,
-    EXTRA_SEEDS,
     FAST,
     FASTER,
     FASTER_OWN_DRAWS,
-    SLOW_EXTRA_SEEDS,
+    SPEED_EXTRA_SEEDS,
     SWEEP_EXTRA_SEEDS,
     SWEEP_SPEEDS,
     VALIDATION_SPEEDS,
@@ -74,16 +73,16 @@ def plans() -> dict:
         for v in VALIDATION_SPEEDS:  # the fast settings to strain 0.45
             add(setting, v, end=None if setting is DEFAULT else 0.45)
     v = VALIDATION_SPEEDS[0]
-    for seeds in EXTRA_SEEDS:
+    for seeds in SPEED_EXTRA_SEEDS[v]:
         for setting in (FASTER, DEFAULT):
             add(setting, v, seeds)
     # the fast preset, against the default's pulls above (to the default's end)
     for w in VALIDATION_SPEEDS:
         add(FAST, w)
-    for seeds in EXTRA_SEEDS:
+    for seeds in SPEED_EXTRA_SEEDS[v]:
         add(FAST, v, seeds)
     for w in VALIDATION_SPEEDS[1:]:  # more seeds at the slower speeds
-        for seeds in SLOW_EXTRA_SEEDS[w]:
+        for seeds in SPEED_EXTRA_SEEDS[w]:
             for setting in (DEFAULT, FAST, FASTER):
                 add(setting, w, seeds)
     for w in SWEEP_SPEEDS:  # the fast preset at the scenes' faster pulls

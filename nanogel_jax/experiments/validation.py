@@ -30,14 +30,14 @@ TABLE_SETTINGS = (FAST, FASTER, FASTER_OWN_DRAWS)
 VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
 DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2}
-# further seed blocks of the validation, pooled with the plan's eight where finished:
-# at the fastest speed, and at each of the slower ones
-EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in (8, 16, 24, 32, 40))
-SLOW_EXTRA_SEEDS = {1.67e-4: EXTRA_SEEDS[:3], 1e-4: EXTRA_SEEDS[:2]}
+# further seed blocks of the validation, pooled with the plan's eight where finished,
+# and the blocks run at each of the validation speeds
+EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in range(8, 88, 8))
+SPEED_EXTRA_SEEDS = {3e-4: EXTRA_SEEDS[:5], 1.67e-4: EXTRA_SEEDS[:3], 1e-4: EXTRA_SEEDS[:2]}
 # faster pulls of 8x10 (d/tau): the rate sweep's fastest (1e-2 d/tau_bond) and the
 # stretch's 1e-3 d/tau; the fast preset only, over the plan's seeds and more blocks
 SWEEP_SPEEDS = (1.67e-3, 1e-3)
-SWEEP_EXTRA_SEEDS = {1.67e-3: EXTRA_SEEDS[:1], 1e-3: EXTRA_SEEDS[:4]}
+SWEEP_EXTRA_SEEDS = {1.67e-3: EXTRA_SEEDS[:1], 1e-3: EXTRA_SEEDS}
 
 
 def _seeds_suffix(seeds) -> str:

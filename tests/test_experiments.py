@@ -221,3 +221,33 @@ def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_pa
     # every seed (docs/reproduction.md), the healing ones part at some
     assert [(r["same_record"], r["near"]) for r in rows if r["P"] == 1] == [(16, 16)]
     assert [r["same_record"] < r["n_paired"] for r in rows if r["P"] == 0.8] == [True]
+
+
+def test_the_validation_figure_draws_every_paired_seed_at_its_strains(tmp_path):
+    """One panel per speed of the setting, every seed of both P at (default, fast), and
+    the rows' pairs are the strains the relative difference is computed from."""
+    from pathlib import Path
+
+    from nanogel_jax.experiments.validation import _relative_difference, validation_table
+    from nanogel_jax.plotting import validation_figure
+
+    rows = validation_table(Path(__file__).parent.parent / "docs" / "results" / "readings")
+    setting = rows[0]["setting"]
+    mine = [r for r in rows if r["setting"] == setting]
+    for r in mine:
+        fast, ref = r["eps_b_pairs"]
+        assert len(fast) == len(ref) == r["n_paired"]
+        assert _relative_difference(fast, ref)[0] == pytest.approx(r["relative_difference"])
+    fig = validation_figure(rows, setting)
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title().splitlines()[0] for ax in panels] == [
+        f"V = {V:g} d/tau" for V in sorted({r["V"] for r in mine}, reverse=True)]
+    for ax in panels:
+        V = float(ax.get_title().split()[2])
+        assert ax.get_title().count(" seeds: ") == 2  # both P, with their verdicts
+        points = {tuple(p) for line in ax.lines if line.get_linestyle() == "None"
+                  for p in line.get_xydata()}
+        pairs = {(b, a) for r in mine if r["V"] == V for a, b in zip(*r["eps_b_pairs"])}
+        assert points == pairs
+    with pytest.raises(ValueError, match="setting"):
+        validation_figure(rows, "no such setting")

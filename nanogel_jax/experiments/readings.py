@@ -52,6 +52,7 @@ from .validation import (
     VALIDATION_SPEEDS,
     _seeds_suffix,
     _tag,
+    validation_figures,
     validation_markdown,
 )
 
@@ -203,7 +204,8 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
     s = sub.add_parser("report", help="print the finished pulls, the validation table and "
                        "the decision table; draw each pull's figure")
     s.add_argument("--out", default="docs/results/readings", help="folder of the pulls' folders")
-    s.add_argument("--figures", help="folder for one PNG per finished pull")
+    s.add_argument("--figures", help="folder for one PNG per finished pull and one per "
+                   "fast setting of the validation (validation_<setting>.png)")
 
 
 def register(subparsers) -> None:
@@ -258,6 +260,8 @@ def _run(args) -> int:
               f"{pd['mean']:+.4f} +- {pd['sem']:.4f} (z {pd['z']:.1f}, {pd['positive']}/"
               f"{pd['n']} positive)")
     print(validation_markdown(out))
+    if args.figures:
+        validation_figures(out, Path(args.figures))
     print(decision_table(out))
     return 0
 

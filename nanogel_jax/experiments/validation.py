@@ -194,6 +194,8 @@ def validation_table(folder: Path) -> list[dict]:
                          "near": int(np.sum(apart <= NEAR_STRAIN)),
                          "compared_to_strain": _finite_or_none(end),
                          "eps_b_fast": float(eps_f.mean()), "eps_b_default": float(eps_r.mean()),
+                         # per seed, censored at compared_to_strain
+                         "eps_b_pairs": [eps_f.tolist(), eps_r.tolist()],
                          "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
                          "stress_error_below_yield": stress_err, "stress_error_z": stress_z,
                          "stress_below_yield": s_verdict,
@@ -273,6 +275,23 @@ def validation_markdown(folder: Path) -> str:
             f"({_to_strain(r['claim_3_to_strain'])}) | "
             f"{r['wall_s'][0] / 60:.0f} / {r['wall_s'][1] / 60:.0f} min |")
     return "\n".join(rows)
+
+
+def validation_figures(folder: Path, figures: Path) -> list[Path]:
+    """One PNG per fast setting of :func:`validation_table` in ``figures``,
+    ``validation_<integrator><dt>[k<draw substeps>].png``: its paired fracture strains
+    against the default's at every speed (:func:`nanogel_jax.plotting.validation_figure`).
+    Returns the paths written."""
+    from ..plotting import save, validation_figure
+
+    rows = validation_table(folder)
+    written = []
+    for setting in TABLE_SETTINGS:
+        if any(r["setting"] == _label(setting) for r in rows):
+            png = Path(figures) / f"validation_{_tag(setting)}.png"
+            save(validation_figure(rows, _label(setting), near=NEAR_STRAIN), png)
+            written.append(png)
+    return written
 
 
 def _to_strain(end: float | None) -> str:

@@ -8,6 +8,8 @@ here (``from nanogel_jax import plotting; plotting.stretch_figure(...)``).
 * ``weibull``: the Weibull probability plot with its fits (:func:`weibull_figure`) and
   :math:`\sigma_b(P)` (:func:`sigma_b_figure`);
 * ``rates``: :math:`\varepsilon_b(V)` (:func:`rate_figure`);
+* ``validation``: a fast setting's fracture strains against the default's, seed by
+  seed (:func:`validation_figure`);
 * ``glsm``: creep and stress relaxation of gel particles (:func:`plot_creep`,
   :func:`plot_relaxation`).
 
@@ -22,7 +24,9 @@ from .glsm import plot_creep, plot_relaxation
 from .network import draw_sample, movie, snapshots_figure
 from .rates import rate_figure
 from .stretch import stretch_figure
+from .validation import validation_figure
 from .weibull import sigma_b_figure, weibull_figure
 
 __all__ = ["draw_sample", "movie", "plot_creep", "plot_relaxation", "rate_figure", "save",
-           "sigma_b_figure", "snapshots_figure", "stretch_figure", "weibull_figure"]
+           "sigma_b_figure", "snapshots_figure", "stretch_figure", "validation_figure",
+           "weibull_figure"]

@@ -240,14 +240,16 @@ def test_the_validation_figure_draws_every_paired_seed_at_its_strains(tmp_path):
         assert _relative_difference(fast, ref)[0] == pytest.approx(r["relative_difference"])
     fig = validation_figure(rows, setting)
     panels = [ax for ax in fig.axes if ax.get_title()]
-    assert [ax.get_title().splitlines()[0] for ax in panels] == [
-        f"V = {V:g} d/tau" for V in sorted({r["V"] for r in mine}, reverse=True)]
+    assert sorted(ax.get_title().splitlines()[0] for ax in panels) == sorted(
+        f"{r['sample']}, V = {r['V']:g} d/tau" for r in mine if r["P"] == 1)
     for ax in panels:
-        V = float(ax.get_title().split()[2])
+        sample, _, _, V, _ = ax.get_title().split()[:5]
+        sample, V = sample.rstrip(","), float(V)
         assert ax.get_title().count(" seeds: ") == 2  # both P, with their verdicts
         points = {tuple(p) for line in ax.lines if line.get_linestyle() == "None"
                   for p in line.get_xydata()}
-        pairs = {(b, a) for r in mine if r["V"] == V for a, b in zip(*r["eps_b_pairs"])}
+        pairs = {(b, a) for r in mine if (r["sample"], r["V"]) == (sample, V)
+                 for a, b in zip(*r["eps_b_pairs"])}
         assert points == pairs
     with pytest.raises(ValueError, match="setting"):
         validation_figure(rows, "no such setting")

@@ -13,8 +13,10 @@ and the checkpoints of unfinished pulls are committed):
   3e-4 for both presets and the default, of seeds 8-15 and 16-23 at the slower
   speeds and of seeds 24-31 at 1.67e-4; the preset ``fast`` alone against the default
   at the faster speeds of the scenes on 8x10, 1.67e-3 d/tau (the rate sweep's fastest;
-  seeds 0-15) and 1e-3 d/tau (seeds 0-87), to strain 0.45. The settings, criteria and
-  the table: :mod:`nanogel_jax.experiments.validation`.
+  seeds 0-15) and 1e-3 d/tau (seeds 0-87), to strain 0.45; and ``fast`` against the
+  default on 12x15 at 1.67e-4 d/tau (the headline ``bond`` pulls' speed; 8 seeds, to
+  strain 0.25). The settings, criteria and the table:
+  :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
@@ -46,6 +48,7 @@ from .validation import (
     FAST,
     FASTER,
     FASTER_OWN_DRAWS,
+    LARGE_SPEEDS,
     SPEED_EXTRA_SEEDS,
     SWEEP_EXTRA_SEEDS,
     SWEEP_SPEEDS,
@@ -90,6 +93,10 @@ def plans() -> dict:
         for seeds in (None, *SWEEP_EXTRA_SEEDS[w]):
             for setting in (DEFAULT, FAST):
                 add(setting, w, seeds)
+    for w in LARGE_SPEEDS:  # the fast preset on 12x15, to the default's end
+        for setting in (DEFAULT, FAST):
+            validation[f"12x15_V{w:g}_{_tag(setting)}"] = PairedPull(
+                12, 15, w, max_strain=DEFAULT_END_STRAIN.get(w, 0.45), **setting)
     headline = {}
     for units in ("intra", "bond"):
         setting = DEFAULT if units == "intra" else FASTER_OWN_DRAWS

@@ -38,6 +38,12 @@ SPEED_EXTRA_SEEDS = {3e-4: EXTRA_SEEDS[:5], 1.67e-4: EXTRA_SEEDS[:3], 1e-4: EXTR
 # stretch's 1e-3 d/tau; the fast preset only, over the plan's seeds and more blocks
 SWEEP_SPEEDS = (1.67e-3, 1e-3)
 SWEEP_EXTRA_SEEDS = {1.67e-3: EXTRA_SEEDS[:1], 1e-3: EXTRA_SEEDS}
+# 12x15 at the speed of the headline ``bond`` pulls (1e-3 d/tau_bond): the preset ``fast``
+# against the default, both to the default's end strain there
+LARGE_SPEEDS = (1.67e-4,)
+# (sample, speed in d/tau) of the table, in its order
+CHECKS = (*(("8x10", v) for v in (*SWEEP_SPEEDS, *VALIDATION_SPEEDS)),
+          *(("12x15", v) for v in LARGE_SPEEDS))
 
 
 def _seeds_suffix(seeds) -> str:
@@ -112,13 +118,14 @@ def stress_verdict(fast, ref, below) -> tuple[str, float, float]:
     return "unresolved", err, z
 
 
-def _blocks(folder: Path, v: float, settings) -> list[list[tuple[dict, dict]]]:
-    """The seed blocks at speed ``v`` finished under every one of ``settings``: per block
-    ``[(result, records) per setting]``, the plan's seeds first, then the extra ones
-    (:data:`EXTRA_SEEDS`)."""
+def _blocks(folder: Path, v: float, settings, sample: str = "8x10"
+            ) -> list[list[tuple[dict, dict]]]:
+    """The seed blocks of ``sample`` at speed ``v`` finished under every one of
+    ``settings``: per block ``[(result, records) per setting]``, the plan's seeds first,
+    then the extra ones (:data:`EXTRA_SEEDS`)."""
     out = []
     for suffix in ("", *(_seeds_suffix(s) for s in EXTRA_SEEDS)):
-        paths = [folder / f"8x10_V{v:g}_{_tag(s)}{suffix}" for s in settings]
+        paths = [folder / f"{sample}_V{v:g}_{_tag(s)}{suffix}" for s in settings]
         if all((p / io.RESULT).exists() for p in paths):
             block = []
             for p in paths:
@@ -145,8 +152,9 @@ def _pooled(blocks, i: int, P: float, k: int, end: float) -> tuple[np.ndarray, d
 
 
 def validation_table(folder: Path) -> list[dict]:
-    """One row per fast setting (:data:`TABLE_SETTINGS`), speed and P: the fast setting
-    against the default, where both have finished a block.
+    """One row per fast setting (:data:`TABLE_SETTINGS`), sample and speed
+    (:data:`CHECKS`) and P: the fast setting against the default, where both have
+    finished a block.
 
     Fracture strains are censored at the earliest end of a pull in which a member
     outlasted it (a member unfractured by then counts at it; :func:`_censoring`), so a
@@ -165,9 +173,8 @@ def validation_table(folder: Path) -> list[dict]:
     from ..scenes.stretch import summarise
 
     rows = []
-    for setting, v in ((s, v) for s in TABLE_SETTINGS
-                       for v in (*SWEEP_SPEEDS, *VALIDATION_SPEEDS)):
-        blocks = _blocks(folder, v, (setting, DEFAULT))
+    for setting, (sample, v) in ((s, c) for s in TABLE_SETTINGS for c in CHECKS):
+        blocks = _blocks(folder, v, (setting, DEFAULT), sample)
         if not blocks:
             continue
         rf = blocks[0][0][0]
@@ -186,7 +193,7 @@ def validation_table(folder: Path) -> list[dict]:
             s_verdict, stress_err, stress_z = stress_verdict(ra["stress"], rb["stress"], below)
             f_verdict = fracture_verdict(ci)
             apart = np.abs(eps_f - eps_r)
-            rows.append({"setting": _label(setting), "V": v, "P": P,
+            rows.append({"setting": _label(setting), "sample": sample, "V": v, "P": P,
                          "draws": _draws(setting), "n_paired": n,
                          # less than half a record apart: the same record strain
                          "same_record": int(np.sum(
@@ -253,15 +260,15 @@ def _paired_at_pooled(blocks, i: int, end: float) -> list[float]:
 
 def validation_markdown(folder: Path) -> str:
     """Markdown of :func:`validation_table`."""
-    rows = ["| fast setting (draws) | V (d/tau) | P | paired seeds | eps_b fast / default "
+    rows = ["| fast setting (draws) | sample | V (d/tau) | P | paired seeds | eps_b fast / default "
             "(to strain) | seeds at the default's record / within 0.025 | relative "
             "difference, 95% interval | fracture strain | stress "
             "below yield: largest difference / peak (standard errors) | stress | claim 3 "
             "fast / default (to strain) | wall fast / default |",
-            "|---" * 12 + "|"]
+            "|---" * 13 + "|"]
     for r in validation_table(folder):
         rows.append(
-            f"| {r['setting']} | {r['V']:g} | {r['P']:g} | {r['n_paired']} | "
+            f"| {r['setting']} | {r['sample']} | {r['V']:g} | {r['P']:g} | {r['n_paired']} | "
             f"{r['eps_b_fast']:.3f} / "
             f"{r['eps_b_default']:.3f} "
             f"({_to_strain(r['compared_to_strain'])}) | "

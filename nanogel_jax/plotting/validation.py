@@ -9,7 +9,7 @@ from .figures import _agg
 
 
 def validation_figure(rows: list[dict], setting: str, near: float = 0.025):
-    r"""One panel per pulling speed: each seed's fracture strain
+    r"""One panel per sample and pulling speed: each seed's fracture strain
     :math:`\varepsilon_b` under ``setting`` (y) against the default's (x), both P.
 
     A seed on the diagonal fractured at the default's record; the band is
@@ -18,22 +18,24 @@ def validation_figure(rows: list[dict], setting: str, near: float = 0.025):
     difference of the means with its 95% interval and both verdicts (fracture strain,
     stress below yield).
 
-    ``rows``: rows of ``validation_table`` (``setting``, ``V``, ``P``, ``eps_b_pairs``,
-    ``compared_to_strain``, ``relative_difference``, ``ci95``, ``fracture_strain``,
-    ``stress_below_yield``);
-    those of ``setting`` are drawn.
+    ``rows``: rows of ``validation_table`` (``setting``, ``sample``, ``V``, ``P``,
+    ``eps_b_pairs``, ``compared_to_strain``, ``relative_difference``, ``ci95``,
+    ``fracture_strain``, ``stress_below_yield``); those of ``setting`` are drawn.
     """
     mine = [r for r in rows if r["setting"] == setting]
     if not mine:
         raise ValueError(f"setting: no rows of {setting!r}; the rows have "
                          f"{sorted({r['setting'] for r in rows})}")
-    speeds = sorted({r["V"] for r in mine}, reverse=True)
+    # one panel per sample and speed, the smaller sample first, the faster pull first
+    checks = sorted({(r["sample"], r["V"]) for r in mine},
+                    key=lambda c: (len(c[0]), c[0], -c[1]))
     plt = _agg()
-    fig, axes = plt.subplots(1, len(speeds), figsize=(3.3 * len(speeds), 4.2), squeeze=False)
-    for ax, V in zip(axes[0], speeds):
+    fig, axes = plt.subplots(1, len(checks), figsize=(3.3 * len(checks), 4.2), squeeze=False)
+    for ax, (sample, V) in zip(axes[0], checks):
         lo, hi = np.inf, -np.inf
-        lines = [f"V = {V:g} d/tau"]
-        for k, r in enumerate(sorted((r for r in mine if r["V"] == V), key=lambda r: r["P"])):
+        lines = [f"{sample}, V = {V:g} d/tau"]
+        here = (r for r in mine if r["sample"] == sample and r["V"] == V)
+        for k, r in enumerate(sorted(here, key=lambda r: r["P"])):
             fast, ref = (np.asarray(x, float) for x in r["eps_b_pairs"])
             end = r["compared_to_strain"]
             held = (fast >= end) | (ref >= end) if end is not None else np.zeros_like(fast, bool)

@@ -21,6 +21,7 @@ on the host and retries. Nothing is dropped silently.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import warnings
 
@@ -63,13 +64,21 @@ def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
     )
 
 
-def allocate_unit_neighbours(neighbor_fn, centres, extra_capacity: int = 0):
-    """``neighbor_fn.allocate(centres)`` without the FutureWarning jax-md's allocation
-    raises under float64 (it scatters int64 indices into its int32 index buffer; the
-    indices of a sample fit int32, so nothing is lost)."""
+@contextlib.contextmanager
+def _int32_index_scatter():
+    """Silence the FutureWarning jax-md's dense neighbour list raises under float64 when
+    it is allocated or updated (it scatters int64 indices into its int32 index buffer;
+    the indices of a sample fit int32, so nothing is lost)."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="scatter inputs have incompatible types",
                                 category=FutureWarning)
+        yield
+
+
+def allocate_unit_neighbours(neighbor_fn, centres, extra_capacity: int = 0):
+    """``neighbor_fn.allocate(centres)`` (under float64 without jax-md's FutureWarning,
+    :func:`_int32_index_scatter`)."""
+    with _int32_index_scatter():
         return neighbor_fn.allocate(centres, extra_capacity=extra_capacity)
 
 
@@ -154,7 +163,8 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     n_units = positions.shape[0]
     C = bonds.capacity
     px, py = potentials.perimeter_components(positions)
-    neighbours = neighbours.update(positions[:, 0, :])
+    with _int32_index_scatter():
+        neighbours = neighbours.update(positions[:, 0, :])
     err = jnp.where(neighbours.did_buffer_overflow, NEIGHBOUR_OVERFLOW, 0)
 
     _, _, r_slot = potentials.slot_components(positions, bonds)

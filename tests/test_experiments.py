@@ -223,8 +223,8 @@ def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_pa
     assert [r["same_record"] < r["n_paired"] for r in rows if r["P"] == 0.8] == [True]
 
 
-def test_the_validation_figure_draws_every_paired_seed_at_its_strains(tmp_path):
-    """One panel per speed of the setting, every seed of both P at (default, fast), and
+def test_the_validation_figure_draws_every_paired_seed_at_its_strains():
+    """One panel per sample and speed of the setting, every seed of both P at (default, fast), and
     the rows' pairs are the strains the relative difference is computed from."""
     from pathlib import Path
 

@@ -28,7 +28,7 @@ def validation_figure(rows: list[dict], setting: str, near: float = 0.025):
                          f"{sorted({r['setting'] for r in rows})}")
     # one panel per sample and speed, the smaller sample first, the faster pull first
     checks = sorted({(r["sample"], r["V"]) for r in mine},
-                    key=lambda c: (len(c[0]), c[0], -c[1]))
+                    key=lambda c: (np.prod([int(n) for n in c[0].split("x")]), -c[1]))
     plt = _agg()
     fig, axes = plt.subplots(1, len(checks), figsize=(3.3 * len(checks), 4.2), squeeze=False)
     for ax, (sample, V) in zip(axes[0], checks):

@@ -14,12 +14,14 @@ class _Figures:
     No pyplot state and no backend switch: the figure is saved (PNG through the Agg
     renderer) whatever backend the session uses, headless or inline in Jupyter, and is
     freed with its last reference. It shows itself in Jupyter as a PNG when it is a cell's
-    value, whether or not the session imported pyplot.
+    value, whether or not the session imported pyplot. Its layout engine is matplotlib's
+    tight layout, run once each time the figure is drawn (saved, shown or grabbed as a
+    movie frame), so no figure function lays it out itself.
     """
 
     @staticmethod
     def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
-        fig = _shown_figure()(figsize=figsize)
+        fig = _shown_figure()(figsize=figsize, layout="tight")
         return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
@@ -45,10 +47,12 @@ def _agg():
 
 def save(fig_or_ax, path) -> None:
     """Save a figure (or the figure of an axes) as PNG and close it (a pyplot figure is
-    closed in pyplot too; the backend in use is left as it is)."""
+    closed in pyplot too; the backend in use is left as it is). A figure without a layout
+    engine (one made by pyplot) is laid out tight first."""
     fig = fig_or_ax.figure if hasattr(fig_or_ax, "figure") and not hasattr(fig_or_ax, "savefig") \
         else fig_or_ax
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     fig.savefig(path, dpi=130)
     if "matplotlib.pyplot" in sys.modules:
         sys.modules["matplotlib.pyplot"].close(fig)

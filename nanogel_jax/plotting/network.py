@@ -108,5 +108,4 @@ def movie(model: Model, states, titles, path, fps: float = 5.0) -> None:
             draw_sample(model, state, ax=ax, title=title)
             ax.set_xlim(lo[0], hi[0])
             ax.set_ylim(lo[1], hi[1])
-            fig.tight_layout()
             writer.grab_frame()

@@ -110,7 +110,6 @@ def weibull_figure(fits: dict[float, dict], title: str | None = None, units: str
                   va="top", color=c)
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
     return fig
 
 

@@ -67,11 +67,11 @@ def plans() -> dict:
 
     validation = {}
 
-    def add(setting, v, seeds=None, end=None):
+    def add(setting, v, seeds=None, end=None, rows=8, cols=10):
         end = DEFAULT_END_STRAIN.get(v, 0.45) if end is None else end
         suffix, extra = ("", {}) if seeds is None else (_seeds_suffix(seeds), {"seeds": seeds})
-        validation[f"8x10_V{v:g}_{_tag(setting)}{suffix}"] = PairedPull(
-            8, 10, v, max_strain=end, **extra, **setting)
+        validation[f"{rows}x{cols}_V{v:g}_{_tag(setting)}{suffix}"] = PairedPull(
+            rows, cols, v, max_strain=end, **extra, **setting)
 
     for setting in (FASTER, FASTER_OWN_DRAWS, DEFAULT):
         for v in VALIDATION_SPEEDS:  # the fast settings to strain 0.45
@@ -95,8 +95,7 @@ def plans() -> dict:
                 add(setting, w, seeds)
     for w in LARGE_SPEEDS:  # the fast preset on 12x15, to the default's end
         for setting in (DEFAULT, FAST):
-            validation[f"12x15_V{w:g}_{_tag(setting)}"] = PairedPull(
-                12, 15, w, max_strain=DEFAULT_END_STRAIN.get(w, 0.45), **setting)
+            add(setting, w, rows=12, cols=15)
     headline = {}
     for units in ("intra", "bond"):
         setting = DEFAULT if units == "intra" else FASTER_OWN_DRAWS

@@ -186,7 +186,8 @@ class Model:
     @property
     def _edge_templates(self):
         """Edge forces per unit stress, clamp velocities per unit speed, and the (unit,
-        node) indices of the clamped nodes (made at trace time, a few host arrays)."""
+        node) indices of the edge nodes, which the stress pulls and the velocity loading
+        clamps (made at trace time, a few host arrays)."""
         t = self.topology
         right, left = t.right_edge, t.left_edge
         force = np.zeros(t.positions0.shape)
@@ -194,8 +195,8 @@ class Model:
         force[left, 0] = -t.height0 / left.sum()
         velocity = np.zeros(t.positions0.shape)
         velocity[left, 0] = -UNIT_DIAMETER  # Delta/tau per unit of V (V in d/tau)
-        clamped = np.nonzero(left | right)  # (unit, node) indices of the clamped nodes
-        return force, velocity[clamped], clamped
+        edge = np.nonzero(left | right)  # (unit, node) indices of the edge nodes
+        return force, velocity[edge], edge
 
     def external_force(self, params: Params):
         r"""Edge forces of the stress loading: total :math:`\pm\sigma H_0` per edge, ``(U,7,2)``."""
@@ -211,26 +212,30 @@ class Model:
         """
         bonds, params = args
         f = potentials.network_forces(positions, bonds, params, self.excluded_volume, geometry)
-        ext = self.external_force(params)
-        if ext is not None:
-            f = f + ext.astype(f.dtype)
+        if self.loading == "stress":
+            # Added at the edge nodes by index, not as a template over all nodes: the
+            # sum is materialised once instead of being recomputed inside every gather
+            # of the next stage (benchmarks/NOTES.md 26), as the velocity clamp below.
+            force, _, edge = self._edge_templates
+            x_edge = edge + (0,)
+            f = f.at[x_edge].add(params.stress * jnp.asarray(force[x_edge], f.dtype))
         v = params.mobility * f
         if self.loading == "velocity":
             # An indexed set of the few clamped nodes, not a where() over all nodes: the
             # result is materialised once instead of being recomputed, with a broadcast
             # template, inside every gather of the next stage (NOTES.md 12).
-            _, vel, clamped = self._edge_templates
-            v = v.at[clamped].set(params.speed * jnp.asarray(vel, v.dtype))
+            _, vel, edge = self._edge_templates
+            v = v.at[edge].set(params.speed * jnp.asarray(vel, v.dtype))
         return v
 
     def clamp(self, positions, reference, step, params: Params):
         """Clamped nodes at ``reference + v * step * dt`` (from the counter, never summed)."""
         if self.loading != "velocity":
             return positions
-        _, vel, clamped = self._edge_templates
+        _, vel, edge = self._edge_templates
         t = step.astype(positions.dtype) * params.dt
-        return positions.at[clamped].set(
-            reference[clamped] + params.speed * t * jnp.asarray(vel, positions.dtype))
+        return positions.at[edge].set(
+            reference[edge] + params.speed * t * jnp.asarray(vel, positions.dtype))
 
     def new_pair_labile(self, key, params: Params, dtype):
         """Types of the pairs the candidate refresh inserts into the table of the

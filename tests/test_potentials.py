@@ -35,7 +35,7 @@ def _perturbed_state(model, seed, scale, x64=True):
 @pytest.mark.parametrize("excluded_volume", [False, True])
 def test_forces_match_finite_differences_of_energy(x64, excluded_volume):
     model = ng.make_model(5, 10, loading="stress", excluded_volume=excluded_volume)
-    params = ng.Params(stress=0.01)
+    params = ng.Params(stress=0.3)
     # a perturbation in which no force-bearing pair lies within 1e-3 of the cut-off
     for seed in range(1, 50):
         state = _perturbed_state(model, seed=seed, scale=0.05)
@@ -51,7 +51,10 @@ def test_forces_match_finite_differences_of_energy(x64, excluded_volume):
     energy = jax.jit(lambda x: model.energy(x, b, params))
     x0 = np.asarray(state.positions)
     rng = np.random.default_rng(0)
-    flat = rng.choice(x0.size, size=120, replace=False)
+    # every edge node's x (where the stress pulls), and 120 coordinates at random
+    t = model.topology
+    edge = np.flatnonzero((t.left_edge | t.right_edge).reshape(-1)) * 2
+    flat = np.union1d(edge, rng.choice(x0.size, size=120, replace=False))
     h = 1e-6
     fd = []
     for k in flat:

@@ -13,10 +13,11 @@ Usage: ``python benchmarks/scenes.py [--rows 8 --cols 10 --seeds 8] [--out ...js
   points of its sweep (two P, two stresses, two speeds), each point ``--seeds``
   realisations; its sample-steps count the preparation's and the loading's steps of
   every realisation that ran (a stretch stops when all of a batch have fractured, so
-  its steps are read from the records). Each command runs twice: ``cold``, the first
-  time in the process, compiles its programs (``compiles`` counts them); ``warm``, the
-  same command again, finds them compiled (an equal model shares them,
-  ``nanogel_jax/cache.py``), as every later command of a session or notebook does.
+  its steps are read from the records). Each command runs cold once, the first time in
+  the process, compiling its programs (``compiles`` counts them), and warm three times,
+  the same command again finding them compiled (an equal model shares them,
+  ``nanogel_jax/cache.py``), as every later command of a session or notebook does;
+  the best warm run is counted, as the engine's best of three.
 
 The ratio delivered/engine is the share of the engine a user gets, warm (and cold).
 Nothing here is asserted; the figures are written to ``benchmarks/results/scenes.json``.
@@ -47,6 +48,8 @@ import nanogel_jax as ng  # noqa: E402
 from nanogel_jax.cli import main  # noqa: E402
 from nanogel_jax.scenes.prepare import default_equilibration_steps  # noqa: E402
 from nanogel_jax.scenes.stretch import RECORDED, Stretch  # noqa: E402
+
+WARM_RUNS = 3  # warm runs of each command, the best counted (the engine: best of three)
 
 
 class Compiles:
@@ -90,11 +93,12 @@ def engine(rows, cols, seeds, speed, record_every, n_steps) -> dict:
             "sample_steps_per_s": seeds * n_steps / best}
 
 
-def scene(argv, counter) -> tuple[float, float, dict, int]:
+def scene(argv, counter, warm_runs: int = WARM_RUNS) -> tuple[float, float, dict, int]:
     """``(cold wall s, warm wall s, result.json, compiles of the cold run)`` of a command
-    run twice, each time into a fresh folder."""
+    run once cold and ``warm_runs`` times warm, each time into a fresh folder; the warm
+    figure is the best of those runs, as the engine's is the best of three."""
     cold, result, n = _once(argv, counter)
-    warm, _, _ = _once(argv, counter)
+    warm = min(_once(argv, counter)[0] for _ in range(warm_runs))
     return cold, warm, result, n
 
 

@@ -218,7 +218,8 @@ class Model:
             # of the next stage (benchmarks/NOTES.md 26), as the velocity clamp below.
             force, _, edge = self._edge_templates
             x_edge = edge + (0,)
-            f = f.at[x_edge].add(params.stress * jnp.asarray(force[x_edge], f.dtype))
+            f = f.at[x_edge].add((params.stress * jnp.asarray(force[x_edge], f.dtype))
+                                 .astype(f.dtype))
         v = params.mobility * f
         if self.loading == "velocity":
             # An indexed set of the few clamped nodes, not a where() over all nodes: the

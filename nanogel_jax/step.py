@@ -127,8 +127,11 @@ def _forcing(bonds: BondTable, geometry, listed: bool):
     return incident.force_table(bonds), tuple(potentials.take_padded(g, s) for g in geometry)
 
 
-# Members of a batch refreshed together by make_batch_refresh (see there).
-REFRESH_GROUP = 4
+# Members of a batch refreshed together by make_batch_refresh (see there). One: a
+# refresh under vmap costs per member what it costs alone (a batch of 32 12x15
+# realisations, every member due: about 2 ms a member in groups of 1, 2, 4 or 8), so a
+# larger group only pays for members that are not due.
+REFRESH_GROUP = 1
 
 
 def make_batch_refresh(model: Model, params_axes, group: int = REFRESH_GROUP):

@@ -101,9 +101,10 @@ def test_a_batch_refreshes_only_its_movers_in_groups(small):
     """The batch refresh (step.make_batch_refresh) refreshes the members that have moved
     skin/2, ``group`` at a time gathered into a batch of their own, in passes, or the
     whole batch where it is no larger than a group. Five members of which three are
-    due, groups of eight (the whole batch), four (one pass) and two (two): the due ones
-    take exactly the table a single-realisation refresh gives them and the others keep
-    theirs, every leaf bit for bit."""
+    due, groups of eight (the whole batch), four (one pass), two (two) and one (three,
+    the default ``step.REFRESH_GROUP``): the due ones take exactly the table a
+    single-realisation refresh gives them and the others keep theirs, every leaf bit for
+    bit."""
     from nanogel_jax import candidates
     from nanogel_jax.step import make_batch_refresh
 
@@ -117,7 +118,7 @@ def test_a_batch_refreshes_only_its_movers_in_groups(small):
     batch = ng.stack_states(states)
     axes = jax.tree_util.tree_map(lambda _: None, params)
     outs = [jax.jit(lambda b, g=group: make_batch_refresh(model, axes, group=g)(
-        b, params, jnp.asarray(True)))(batch) for group in (8, 4, 2)]
+        b, params, jnp.asarray(True)))(batch) for group in (8, 4, 2, 1)]
     for (out, err), (k, (st, m)) in itertools.product(outs, enumerate(zip(states, moved))):
         assert not np.any(np.asarray(err))
         got = jax.tree_util.tree_map(lambda x, k=k: x[k], out)

@@ -40,7 +40,10 @@ VALIDATION = {
         "every seed at 3e-4, all but one or two at 1.67e-3, 1.67e-4 and 1e-4 and 79 of "
         "88 at 1e-3, stress within 0.8%; on 12x15 at 1e-3 d/tau over 16 seeds the healing "
         "fracture strain +1.8% [-1.0%, +4.7%] and "
-        "the all-stable one +0.0% (both pass); at constant stress on 12x15 (6 P x 10 "
+        "the all-stable one +0.0% (both pass); on 12x15 at 1.67e-4 d/tau over 8 seeds "
+        "both fracture strains pass (every healing seed at RK4's record; all-stable "
+        "-0.2% [-0.6%, +0.2%]) but the healing stress below yield is 2.3% of the peak "
+        "off (criterion 2%: unresolved); at constant stress on 12x15 (6 P x 10 "
         "stresses x 8 seeds, 100 tau) the same outcome for all 480 realisations, so "
         "every p_b equal, fracture times within -0.04 +- 0.31 tau (docs/reproduction.md, "
         "'Validation of the fast setting')"),

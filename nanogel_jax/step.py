@@ -127,10 +127,10 @@ def _forcing(bonds: BondTable, geometry, listed: bool):
     return incident.force_table(bonds), tuple(potentials.take_padded(g, s) for g in geometry)
 
 
-# Members of a batch refreshed together by make_batch_refresh (see there). One: a
-# refresh under vmap costs per member what it costs alone (a batch of 32 12x15
-# realisations, every member due: about 2 ms a member in groups of 1, 2, 4 or 8), so a
-# larger group only pays for members that are not due.
+# Members of a batch refreshed together by make_batch_refresh (see there): one at a
+# time, since a refresh under vmap costs per member what it costs alone (a batch of 32
+# 12x15 realisations, every member due: about 2 ms a member in groups of 1, 2, 4 or 8),
+# so a larger group only pays for members that are not due.
 REFRESH_GROUP = 1
 
 

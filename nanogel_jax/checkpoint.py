@@ -8,7 +8,9 @@ the floating dtype. :func:`load_state` refuses, with a message naming what diffe
 file of another format version, another sample or another precision than asked for;
 the static parts of the state (the neighbour-list functions) come from the model it is
 loaded for. A file of format 1 (written before the bond table carried its force list)
-is read too: its force list is derived from its slots on loading.
+is read too: its force list is derived from its slots on loading; so is a file of
+format 2 (written before the state carried its position residual,
+``NetworkState.position_residual``), whose residual is zero.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from . import incident, io
 from .model import Model, init_state
 from .state import FORCE_LIST_FIELDS, NetworkState
 
-FORMAT = 2
+FORMAT = 3
 
 
 def _header(model: Model, state: NetworkState, prepared: dict | None) -> dict:
@@ -56,9 +58,9 @@ def state_arrays(model: Model, state: NetworkState,
 def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"):
     """The state of :func:`state_arrays`' output (see :func:`load_state`)."""
     header = json.loads(str(arrays["header"]))
-    if header.get("format") not in (1, FORMAT):
+    if header.get("format") not in (1, 2, FORMAT):
         raise ValueError(f"{source} has state format {header.get('format')!r}; this "
-                         f"version reads formats 1 and {FORMAT}")
+                         f"version reads formats 1, 2 and {FORMAT}")
     t = model.topology
     if header["sample"] != [t.rows, t.cols]:
         raise ValueError(f"{source} holds a {header['sample'][0]}x{header['sample'][1]} "
@@ -68,7 +70,9 @@ def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"
         raise ValueError(f"{source} holds a {header['dtype']} state, {want} was asked for "
                          f"(enable x64 or pass dtype={header['dtype']!r})")
     template = init_state(model, 0, want)
-    if header["format"] == 1:  # the same leaves without the force list
+    if header["format"] < 3:  # the same leaves without the position residual
+        template = template.replace(position_residual=None)
+    if header["format"] == 1:  # ... and without the force list
         template = template.replace(bonds=template.bonds.replace(
             **dict.fromkeys(FORCE_LIST_FIELDS)))
     treedef = jax.tree_util.tree_structure(template)
@@ -77,6 +81,8 @@ def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"
         raise ValueError(f"{source} holds {header['leaves']} arrays, a state has {n}")
     leaves = [jnp.asarray(arrays[f"leaf_{i}"]) for i in range(n)]
     state = jax.tree_util.tree_unflatten(treedef, leaves)
+    if header["format"] < 3:
+        state = state.replace(position_residual=jnp.zeros_like(state.positions))
     return _with_force_list(model, state) if header["format"] == 1 else state
 
 

@@ -7,13 +7,13 @@ with ``K`` unit neighbours each, and float size ``f``:
 .. math::
 
    B_\text{state} = C\,(20 + f) + N_p M\,(4 + f) + 4F + N_p M_f\,(4 + f)
-                    + U\,(44 f + 4 K)
+                    + U\,(58 f + 4 K)
 
 (slot indices, masks, weights and ranks; incident lists and signs; the force list and
-its incident lists; positions, reference and refresh positions, and the unit neighbour
-list with its reference centres). A
-compiled run keeps about :data:`COMPILED_PER_STATE` times that per realisation (the RK4
-stages, forces per slot and the kinetics' temporaries; measured on 4x5, 8x10 and 12x15 samples with
+its incident lists; positions, their residual, reference and refresh positions, and the
+unit neighbour list with its reference centres). A compiled run keeps about
+:data:`COMPILED_PER_STATE` times that per realisation (the RK4 stages, forces per slot and
+the kinetics' temporaries; measured on 4x5, 8x10 and 12x15 samples with
 ``ensemble.estimate_memory``: 9.9, 10.0, 10.2). Building the sample allocates the unit
 neighbour list from all ``U^2`` centre distances (jax-md's dense list without a cell
 list), about ``U^2 (2 f + 5)`` bytes once.
@@ -58,7 +58,7 @@ def state_bytes(n_slots: int, n_perimeter: int, incident: int, n_units: int,
     f = itemsize
     return int(n_slots * (20 + f) + n_perimeter * incident * (4 + f) + 4 * force_slots
                + n_perimeter * force_incident * (4 + f)
-               + n_units * (44 * f + 4 * unit_neighbours))
+               + n_units * (58 * f + 4 * unit_neighbours))
 
 
 def run_bytes(state: int, realisations: int = 1) -> int:

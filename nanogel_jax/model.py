@@ -324,4 +324,5 @@ def init_state(model: Model, seed: int, dtype=None) -> NetworkState:
         error_step=jnp.array(-1, jnp.int32),
         stopped=jnp.array(False),
         stop_step=jnp.array(-1, jnp.int32),
+        position_residual=jnp.zeros_like(positions),
     )

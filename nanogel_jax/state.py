@@ -140,6 +140,11 @@ class NetworkState:
         error_step: step at which the first error occurred (-1 if none).
         stopped: the run's stop condition (e.g. fracture) has held; the state freezes.
         stop_step: step at which the stop condition was first seen (-1 if never).
+        position_residual: ``(n_units, 7, 2)`` what the float32 sums of the position
+            updates dropped, carried into the next step's update (compensated
+            summation, ``integrators/summation.py``): the exact position is
+            ``positions + position_residual``, the forces see ``positions``. Zero in
+            float64, whose updates need no compensation.
     """
 
     positions: Any
@@ -154,6 +159,7 @@ class NetworkState:
     error_step: Any
     stopped: Any
     stop_step: Any
+    position_residual: Any
 
     def replace(self, **changes: Any) -> NetworkState:
         return dataclasses.replace(self, **changes)

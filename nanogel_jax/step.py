@@ -17,7 +17,11 @@ One step of length :math:`\Delta t` (``make_step``):
    ``incident.relist_if_changed``; the same forces, but for the last bit where
    XLA fuses a multiply-add differently) by an integrator of two stages or more; with
    one force evaluation (Euler) gathering the list costs more than it saves, and the
-   forces are summed over the whole table (``benchmarks/NOTES.md``);
+   forces are summed over the whole table (``benchmarks/NOTES.md``); in float32 the
+   step's increment is added to the positions with compensated summation
+   (``integrators/summation.py``: the rounding of each sum is carried in
+   ``position_residual`` into the next, so a slow pull's updates of a few units in the
+   last place add up exactly);
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
 5. check for non-finite positions; a step that sets an error bit commits nothing but
@@ -33,6 +37,7 @@ import jax
 import jax.numpy as jnp
 
 from . import bond_updates, candidates, incident, integrators, potentials
+from .integrators import summation
 from .model import Model
 from .params import Params
 from .state import FORCE_LIST_FIELDS, NONFINITE_POSITIONS, BondTable, NetworkState
@@ -87,8 +92,14 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
         args = (forcing, params)
         first = integrator.init(functools.partial(model.vector_field, geometry=geometry), t,
                                 state.positions, args)
-        positions = integrator.step(model.vector_field, t, state.positions, args, params.dt,
-                                    first)
+        increment = integrator.increment(model.vector_field, t, state.positions, args,
+                                         params.dt, first)
+        residual = state.position_residual
+        if jnp.finfo(state.positions.dtype).bits < 64:  # float32: a slow pull's updates
+            positions, residual = summation.compensated_advance(  # are near its spacing
+                state.positions, residual, increment)
+        else:
+            positions = summation.advance(state.positions, increment)
         positions = model.clamp(positions, state.reference, state.step + 1, params)
         err = err | jnp.where(jnp.all(jnp.isfinite(positions)), 0, NONFINITE_POSITIONS)
 
@@ -107,7 +118,9 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
                 f: keep(getattr(refreshed, f), getattr(b, f)) for f in FORCE_LIST_FIELDS}),
                 lambda b: b, bonds)
         return state.replace(
-            positions=keep(state.positions, positions), bonds=bonds, neighbours=neighbours,
+            positions=keep(state.positions, positions),
+            position_residual=keep(state.position_residual, residual),
+            bonds=bonds, neighbours=neighbours,
             refreshed_at=refreshed_at, step=keep(state.step, state.step + 1),
             error=jnp.where(frozen, state.error, err.astype(jnp.int32)),
             error_step=jnp.where(frozen | (err == 0), state.error_step, state.step),

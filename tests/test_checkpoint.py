@@ -43,3 +43,20 @@ def test_files_that_do_not_fit_are_refused(tmp_path):
         checkpoint.load_state(tmp_path / "junk.npz", model)
     with pytest.raises(TypeError, match="NetworkState"):
         checkpoint.save_state(tmp_path / "x.npz", model, {"positions": 1})
+
+
+def test_a_state_file_written_without_the_position_residual_is_read_with_it(tmp_path):
+    """A state file of format 2 (no position residual) loads with a zero residual and
+    every other leaf as written."""
+    import json
+
+    model = ng.make_model(3, 4)
+    state, _ = ng.run(model, ng.init_state(model, 0), ng.Params(), 30)
+    assert np.any(np.asarray(state.position_residual) != 0)  # float32 sums dropped bits
+    arrays = checkpoint.state_arrays(model, state.replace(position_residual=None))
+    header = json.loads(str(arrays["header"]))
+    header["format"] = 2
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez(tmp_path / "old.npz", **arrays)
+    loaded = checkpoint.load_state(tmp_path / "old.npz", model)
+    _leaves_equal(loaded, state.replace(position_residual=np.zeros_like(state.positions)))

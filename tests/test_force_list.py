@@ -195,7 +195,10 @@ def test_a_state_file_written_without_the_force_list_is_read_with_it(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         state, _ = ng.run(model, state, ng.Params(speed=1e-3), 200)
-    old = state.replace(bonds=state.bonds.replace(**dict.fromkeys(FORCE_LIST_FIELDS)))
+    # format 1 had no position residual either: it loads as zero
+    state = state.replace(position_residual=np.zeros_like(state.positions))
+    old = state.replace(bonds=state.bonds.replace(**dict.fromkeys(FORCE_LIST_FIELDS)),
+                        position_residual=None)
     arrays = checkpoint.state_arrays(model, old)
     header = json.loads(str(arrays["header"]))
     header["format"] = 1

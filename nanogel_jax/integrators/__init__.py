@@ -4,7 +4,9 @@ Every integrator module exposes a pair for an ODE ``dy/dt = vector_field(t, y, a
 on any pytree ``y``: ``init(vector_field, t, y, args) -> first``, the integrator state a
 step starts from (for these explicit methods the first stage :math:`f(t_n, y_n)`,
 ``explicit.py``), and ``step(vector_field, t, y, args, dt, first) -> y``, the rest of
-the step; plus its ``ORDER``, its number of force evaluations ``STAGES`` and its
+the step, which is :math:`y` plus ``increment(vector_field, t, y, args, dt, first)``
+(the network step adds the increment with compensated summation in float32,
+``summation.py``); plus its ``ORDER``, its number of force evaluations ``STAGES`` and its
 real-axis ``STABILITY`` limit c: a mode decaying at rate :math:`\lambda` stays bounded
 while :math:`\Delta t\,\lambda \le c`, where the method's stability polynomial
 :math:`R(z)`, :math:`y_{n+1} = R(z)\,y_n` for :math:`z = -\Delta t\lambda`, has
@@ -15,7 +17,7 @@ there) while every stage stays the integrator's. Pick one by name with :func:`ge
 
 from types import ModuleType
 
-from . import euler, heun, rk4
+from . import euler, heun, rk4, summation
 
 INTEGRATORS: dict[str, ModuleType] = {"euler": euler, "heun": heun, "rk4": rk4}
 
@@ -30,4 +32,4 @@ def get(name: str) -> ModuleType:
         ) from None
 
 
-__all__ = ["INTEGRATORS", "get", "euler", "heun", "rk4"]
+__all__ = ["INTEGRATORS", "get", "euler", "heun", "rk4", "summation"]

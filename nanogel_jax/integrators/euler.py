@@ -6,6 +6,7 @@ r"""Explicit (forward) Euler, order 1.
 import jax
 
 from .explicit import init
+from .summation import advance
 
 ORDER = 1
 STAGES = 1
@@ -14,12 +15,18 @@ STAGES = 1
 STABILITY = 2.0
 
 
-def step(vector_field, t, y, args, dt, k1):
-    """One explicit Euler step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
+def increment(vector_field, t, y, args, dt, k1):
+    r"""The increment :math:`\Delta t\, k_1` of one explicit Euler step of
+    ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
 
     ``k1``: :math:`f(t_n, y_n)`, the state of :func:`init`.
     """
-    return jax.tree_util.tree_map(lambda y_, k: y_ + dt * k, y, k1)
+    return jax.tree_util.tree_map(lambda k: dt * k, k1)
 
 
-__all__ = ["ORDER", "STABILITY", "STAGES", "init", "step"]
+def step(vector_field, t, y, args, dt, k1):
+    """One explicit Euler step: :math:`y_n` plus its :func:`increment`."""
+    return advance(y, increment(vector_field, t, y, args, dt, k1))
+
+
+__all__ = ["ORDER", "STABILITY", "STAGES", "increment", "init", "step"]

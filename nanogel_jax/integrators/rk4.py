@@ -11,6 +11,7 @@ r"""Classical fourth-order Runge-Kutta, order 4 (the default integrator).
 import jax
 
 from .explicit import init
+from .summation import advance
 
 ORDER = 4
 STAGES = 4
@@ -19,8 +20,9 @@ STAGES = 4
 STABILITY = 2.785293563405282
 
 
-def step(vector_field, t, y, args, dt, k1):
-    """One RK4 step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
+def increment(vector_field, t, y, args, dt, k1):
+    r"""The increment :math:`y_{n+1} - y_n = \tfrac{\Delta t}{6}(k_1 + 2k_2 + 2k_3 + k_4)`
+    of one RK4 step of ``dy/dt = vector_field(t, y, args)`` (``y`` any pytree).
 
     ``k1``: :math:`f(t_n, y_n)`, the state of :func:`init`.
     """
@@ -29,9 +31,12 @@ def step(vector_field, t, y, args, dt, k1):
     k2 = vector_field(t + half, tm(lambda y_, k: y_ + half * k, y, k1), args)
     k3 = vector_field(t + half, tm(lambda y_, k: y_ + half * k, y, k2), args)
     k4 = vector_field(t + dt, tm(lambda y_, k: y_ + dt * k, y, k3), args)
-    return tm(
-        lambda y_, a, b, c, d: y_ + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), y, k1, k2, k3, k4
-    )
+    return tm(lambda a, b, c, d: (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d), k1, k2, k3, k4)
 
 
-__all__ = ["ORDER", "STABILITY", "STAGES", "init", "step"]
+def step(vector_field, t, y, args, dt, k1):
+    """One RK4 step: :math:`y_n` plus its :func:`increment`."""
+    return advance(y, increment(vector_field, t, y, args, dt, k1))
+
+
+__all__ = ["ORDER", "STABILITY", "STAGES", "increment", "init", "step"]

@@ -43,7 +43,10 @@ VALIDATION = {
         "the all-stable one +0.0% (both pass); on 12x15 at 1.67e-4 d/tau over 8 seeds "
         "both fracture strains pass (every healing seed at RK4's record; all-stable "
         "-0.2% [-0.6%, +0.2%]) but the healing stress below yield is 2.3% of the peak "
-        "off (criterion 2%: unresolved); at constant stress on 12x15 (6 P x 10 "
+        "off (criterion 2%: unresolved), an offset of RK4's float32 pull with plain sums "
+        "(with the compensated sums of the position updates both settings' all-stable "
+        "pulls there stay within 0.1% of the peak of RK4 in float64 before yield); the "
+        "validation above ran with plain float32 sums; at constant stress on 12x15 (6 P x 10 "
         "stresses x 8 seeds, 100 tau) the same outcome for all 480 realisations, so "
         "every p_b equal, fracture times within -0.04 +- 0.31 tau (docs/reproduction.md, "
         "'Validation of the fast setting')"),

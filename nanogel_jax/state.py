@@ -142,7 +142,7 @@ class NetworkState:
         stop_step: step at which the stop condition was first seen (-1 if never).
         position_residual: ``(n_units, 7, 2)`` what the float32 sums of the position
             updates dropped, carried into the next step's update (compensated
-            summation, ``integrators/summation.py``): the exact position is
+            summation, ``integrators/summation.py``): the position is
             ``positions + position_residual``, the forces see ``positions``. Zero in
             float64, whose updates need no compensation.
     """

@@ -21,7 +21,7 @@ One step of length :math:`\Delta t` (``make_step``):
    step's increment is added to the positions with compensated summation
    (``integrators/summation.py``: the rounding of each sum is carried in
    ``position_residual`` into the next, so a slow pull's updates of a few units in the
-   last place add up exactly);
+   last place add up);
 4. place clamped nodes from the step counter, :math:`x_0 + v\,(n+1)\Delta t`
    (never accumulated);
 5. check for non-finite positions; a step that sets an error bit commits nothing but

@@ -15,8 +15,9 @@ TwoSum, exact in round-to-nearest arithmetic),
     d = \Delta y_n + r_n,\quad y_{n+1} = \mathrm{fl}(y_n + d),\quad
     b = y_{n+1} - y_n,\quad r_{n+1} = (y_n - (y_{n+1} - b)) + (d - b),
 
-keeps :math:`y_{n+1} + r_{n+1} = y_n + d` exactly, so the positions stay within half
-a unit in the last place of the exact sum of the increments, however many steps.
+keeps :math:`y_{n+1} + r_{n+1} = y_n + d` exactly: :math:`y + r` is the sum of the
+increments, each to its own float32 precision (a relative :math:`6\times10^{-8}` of the
+distance moved, however many steps), and :math:`y` stays within half a spacing of it.
 The forces see :math:`y` alone; :math:`r` is the part of the position below its
 float32 spacing.
 """

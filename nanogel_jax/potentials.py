@@ -91,8 +91,16 @@ def intra_forces(positions, params: Params):
     return jnp.concatenate([f_centre, f_perim], axis=1)
 
 
+_GATHER_1D = jax.lax.GatherDimensionNumbers(offset_dims=(), collapsed_slice_dims=(0,),
+                                            start_index_map=(0,))
+
+
 def _gather(values, index):
-    return values.at[index].get(mode="promise_in_bounds")
+    """``values[index]`` as one XLA gather of in-range indices: no clamp and no wrap of
+    negative indices (``jnp`` indexing adds both, and XLA fuses that index arithmetic
+    into every gather that reads the indices)."""
+    return jax.lax.gather(values, index[..., None], _GATHER_1D, (1,),
+                          mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
 
 
 @jax.custom_batching.custom_vmap

@@ -60,6 +60,7 @@ def validation_figure(rows: list[dict], setting: str, near: float = 0.025):
         ax.set_xlabel(r"$\varepsilon_b$, default (RK4, dt = 0.01)")
     axes[0][0].legend(fontsize=7, loc="lower right")
     axes[0][0].set_ylabel(rf"$\varepsilon_b$, {setting}")
-    fig.suptitle(f"{setting} against the default, paired seeds (band: $\\pm${near:g}; "
+    # two lines, so that the title fits over a figure of one or two panels
+    fig.suptitle(f"{setting} against the default, paired seeds\n(band: $\\pm${near:g}; "
                  "open: outlasted the compared strain)", fontsize=9)
     return fig

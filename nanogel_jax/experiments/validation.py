@@ -29,7 +29,7 @@ DEFAULT = {"integrator": "rk4", "dt": 0.01}
 TABLE_SETTINGS = (FAST, FASTER, FASTER_OWN_DRAWS)
 VALIDATION_SPEEDS = (3e-4, 1.67e-4, 1e-4)
 # the default's pull at the slower speeds stops past the all-stable fracture (cost)
-DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2, 5e-5: 0.2}
+DEFAULT_END_STRAIN = {1.67e-4: 0.25, 1e-4: 0.2, 5e-5: 0.2, 1.67e-5: 0.2}
 # further seed blocks of the validation, pooled with the plan's eight where finished,
 # and the blocks run at each of the validation speeds
 EXTRA_SEEDS = tuple(tuple(range(a, a + 8)) for a in range(8, 88, 8))
@@ -41,9 +41,9 @@ SWEEP_EXTRA_SEEDS = {1.67e-3: EXTRA_SEEDS[:1], 1e-3: EXTRA_SEEDS}
 # 12x15 at the speed of the headline ``bond`` pulls (1e-3 d/tau_bond): the preset ``fast``
 # against the default, both to the default's end strain there
 LARGE_SPEEDS = (1.67e-4,)
-# the rate sweep's slower end on 8x10 (3e-4 d/tau_bond): the preset ``fast`` against
-# the default, both to the default's end strain there
-SLOW_SWEEP_SPEEDS = (5e-5,)
+# the rate sweep's slower end on 8x10 (3e-4 and 1e-4 d/tau_bond): the preset ``fast``
+# against the default, both to the default's end strain there
+SLOW_SWEEP_SPEEDS = (5e-5, 1.67e-5)
 # (sample, speed in d/tau) of the table, in its order
 CHECKS = (*(("8x10", v) for v in (*SWEEP_SPEEDS, *VALIDATION_SPEEDS, *SLOW_SWEEP_SPEEDS)),
           *(("12x15", v) for v in LARGE_SPEEDS))

@@ -46,8 +46,8 @@ VALIDATION = {
         "against RK4 with compensated float32 sums of the position updates both pass "
         "(every fracture strain at RK4's record), stress below yield within 1.2% of the "
         "peak (P = 0.8) and 0.4% (P = 1), where against RK4 with plain float32 sums, "
-        "whose rounding drifted, the healing stress was 2.3% off; the rest of the "
-        "validation above ran with plain float32 sums; at constant stress on 12x15 (6 P x 10 "
+        "whose rounding drifted, the healing stress was 2.3% off; the other figures of "
+        "this validation ran with plain float32 sums; at constant stress on 12x15 (6 P x 10 "
         "stresses x 8 seeds, 100 tau) the same outcome for all 480 realisations, so "
         "every p_b equal, fracture times within -0.04 +- 0.31 tau (docs/reproduction.md, "
         "'Validation of the fast setting')"),

@@ -163,7 +163,7 @@ def main_(argv=None) -> int:
                                      "note": "steps counted to max_strain (an upper "
                                      "bound: a speed stops when all fractured)"}
 
-    for name, row in rows.items():
+    for row in rows.values():
         row["sample_steps_per_s"] = row["sample_steps"] / row["wall_s"]
         row["ratio_to_engine"] = row["sample_steps_per_s"] / base["sample_steps_per_s"]
         if "cold_wall_s" in row:

@@ -167,7 +167,8 @@ def main():
                 rows.append({"integrator": integ, "dt": dt, "dtype": dtype,
                              "stable": curve is not None, "error_a": err,
                              "cost_s_per_tau": cost})
-                print(f"{integ:5s} dt={dt:<6g} {dtype}: error {err if err is None else f'{err:.2e}'}"
+                shown = err if err is None else f"{err:.2e}"
+                print(f"{integ:5s} dt={dt:<6g} {dtype}: error {shown}"
                       f"  cost {cost if cost is None else f'{cost * 1e3:.2f} ms/tau'}", flush=True)
     default = next(r for r in rows if (r["integrator"], r["dt"], r["dtype"]) == DEFAULT)
 
@@ -234,15 +235,15 @@ def plot(rows, best):
             continue
         ax.scatter(r["cost_s_per_tau"] * 1e3, max(r["error_a"], 1e-9),
                    marker=markers[r["integrator"]],
-                   facecolors="none" if r["dtype"] == "float64" else "C%d" % DTS.index(r["dt"]),
-                   edgecolors="C%d" % DTS.index(r["dt"]))
+                   facecolors="none" if r["dtype"] == "float64" else f"C{DTS.index(r['dt'])}",
+                   edgecolors=f"C{DTS.index(r['dt'])}")
     pts = sorted((r["cost_s_per_tau"] * 1e3, max(r["error_a"], 1e-9)) for r in rows if r["stable"])
     front, low = [], np.inf
     for c, e in pts:
         if e < low:
             front.append((c, e))
             low = e
-    ax.plot(*zip(*front), "k--", lw=0.8, label="Pareto front")
+    ax.plot(*zip(*front, strict=True), "k--", lw=0.8, label="Pareto front")
     ax.axhline(0.01, color="grey", lw=0.6)
     ax.scatter(best["cost_s_per_tau"] * 1e3, max(best["error_a"], 1e-9), s=200,
                facecolors="none", edgecolors="red", label="recommended")

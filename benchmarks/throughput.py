@@ -29,8 +29,8 @@ import numpy_baseline  # noqa: E402
 
 import nanogel_jax as ng  # noqa: E402
 from nanogel_jax import incident, potentials, simulate  # noqa: E402
-from nanogel_jax.step import make_step  # noqa: E402
 from nanogel_jax.potentials import take  # noqa: E402
+from nanogel_jax.step import make_step  # noqa: E402
 
 SPEED = 5e-4
 
@@ -189,7 +189,7 @@ def main():
         t1, compile1 = run_time(model, single, params, n_single, reps)
         batched = []
         for B in batches:
-            tb, _ = run_time(model, jax.tree_util.tree_map(lambda x: x[:B], batch), params,
+            tb, _ = run_time(model, jax.tree_util.tree_map(lambda x, B=B: x[:B], batch), params,
                              n_batch, reps)
             batched.append({"batch": B, "sample_steps_per_s": B * n_batch / tb,
                             "over_single": (B * n_batch / tb) / (n_single / t1)})

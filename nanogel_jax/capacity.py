@@ -97,7 +97,7 @@ def fit_capacities(model: Model, state: NetworkState, target: tuple):
     or draw, so the numbers of a run do not change (realisations of one batch need one
     shape)."""
     C, M, K, F, Mf = (b if a is None else a if b is None else max(a, b)
-                      for a, b in zip(target, capacities(state)))
+                      for a, b in zip(target, capacities(state), strict=True))
     bonds, neighbours = state.bonds, state.neighbours
     if (C, M, F, Mf) != (bonds.capacity, bonds.incident_capacity, bonds.force_capacity,
                          bonds.force_incident_capacity):

@@ -112,5 +112,5 @@ def labels(units: str, tex: bool = False) -> dict[str, str]:
 
 
 __all__ = ["DEFAULT_UNITS", "UNITS", "bond_ratio", "factors", "from_model", "labels",
-           "speed_from_model", "speed_to_model", "stress_from_model", "stress_to_model", "time_from_model",
-           "time_to_model", "to_model", "validate_units"]
+           "speed_from_model", "speed_to_model", "stress_from_model", "stress_to_model",
+           "time_from_model", "time_to_model", "to_model", "validate_units"]

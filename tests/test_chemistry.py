@@ -23,7 +23,7 @@ def _pair_types(bonds):
     """``{(i, j): labile}`` of the occupied slots of one realisation."""
     occ = np.asarray(bonds.occupied)
     i, j, lab = (np.asarray(x)[occ] for x in (bonds.i, bonds.j, bonds.labile))
-    return {(int(a), int(b)): bool(c) for a, b, c in zip(i, j, lab)}
+    return {(int(a), int(b)): bool(c) for a, b, c in zip(i, j, lab, strict=True)}
 
 
 def _expected_types(model, state, P):
@@ -33,7 +33,7 @@ def _expected_types(model, state, P):
                                    b.weight.dtype)
     occ = np.asarray(b.occupied)
     return {(int(a), int(c)): not bool(s) for a, c, s in
-            zip(np.asarray(b.i)[occ], np.asarray(b.j)[occ], np.asarray(stable)[occ])}
+            zip(np.asarray(b.i)[occ], np.asarray(b.j)[occ], np.asarray(stable)[occ], strict=True)}
 
 
 def test_chemistry_is_validated():

@@ -169,7 +169,7 @@ def test_a_killed_stretch_resumes_from_its_last_chunk_with_the_same_numbers(tmp_
     assert not list(cut.glob("checkpoint_*"))
     frames = [ase.io.read(x / "trajectory_P1.extxyz", index=":") for x in (whole, cut)]
     assert len(frames[0]) == len(frames[1]) > 3
-    for f, g in zip(*frames):
+    for f, g in zip(*frames, strict=True):
         assert (f.positions == g.positions).all()
 
 

@@ -249,7 +249,7 @@ def test_the_validation_figure_draws_every_paired_seed_at_its_strains():
         points = {tuple(p) for line in ax.lines if line.get_linestyle() == "None"
                   for p in line.get_xydata()}
         pairs = {(b, a) for r in mine if (r["sample"], r["V"]) == (sample, V)
-                 for a, b in zip(*r["eps_b_pairs"])}
+                 for a, b in zip(*r["eps_b_pairs"], strict=True)}
         assert points == pairs
     with pytest.raises(ValueError, match="setting"):
         validation_figure(rows, "no such setting")

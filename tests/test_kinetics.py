@@ -25,8 +25,8 @@ def test_probabilities_finite_and_bounded(dtype, scheme):
     with jax.enable_x64(dtype == "float64"):
         params = ng.Params().astype(dtype)
         tensions = np.concatenate([[0.0], np.logspace(-8, 6, 400)])
-        r = jnp.asarray(np.concatenate([_r_for_tension(tensions, 1 / 6), np.linspace(0.5, 2.5, 200)]),
-                        dtype)
+        r = jnp.asarray(np.concatenate([_r_for_tension(tensions, 1 / 6),
+                                        np.linspace(0.5, 2.5, 200)]), dtype)
         for labile in (True, False):
             lab = jnp.full(r.shape, labile)
             lkr = kinetics.log_rupture_rate(r, lab, params)

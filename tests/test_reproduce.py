@@ -86,7 +86,7 @@ def test_rate_maximum_needs_an_interior_peak_and_a_fractured_slowest_speed():
     peak = sweep([1e-4], [[0.10, 0.11, 0.12]])
 
     def claim(*sweeps):
-        found = claims.claims(dict(zip(claims.RATE_SWEEPS, sweeps)))
+        found = claims.claims(dict(zip(claims.RATE_SWEEPS, sweeps, strict=True)))
         assert len(found) == 1, found
         return found[0]
 

@@ -34,7 +34,10 @@ def _springs(model, state, params):
     i, j = np.asarray(bd.i), np.asarray(bd.j)
     conn = np.asarray(bd.connected())
     rep = np.asarray(bd.occupied) & np.asarray(bd.bonded) & ~conn
-    node = lambda p: 7 * (p // 6) + p % 6 + 1
+
+    def node(p):
+        return 7 * (p // 6) + p % 6 + 1
+
     for s in np.nonzero(conn | rep)[0]:
         r = np.linalg.norm(pos[node(j[s])] - pos[node(i[s])])
         if r < float(params.r_cut):

@@ -24,7 +24,8 @@ def small():
 
 def _leaves_equal(a, b):
     return all(np.array_equal(np.asarray(x), np.asarray(y))
-               for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
+               for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b),
+                               strict=True))
 
 
 def test_same_seed_bit_identical_and_chunking(small):
@@ -114,12 +115,13 @@ def test_a_batch_refreshes_only_its_movers_in_groups(small):
     # a stretch by 15% moves nodes beyond skin/2 = 0.1 and takes the unbonded pairs at
     # 2 Delta (candidates within r_c + skin = 2.2) out of range
     states = [s.replace(positions=s.positions * (1.15 if m else 1.0) + 0.01 * k)
-              for k, (s, m) in enumerate(zip(states, moved))]
+              for k, (s, m) in enumerate(zip(states, moved, strict=True))]
     batch = ng.stack_states(states)
     axes = jax.tree_util.tree_map(lambda _: None, params)
     outs = [jax.jit(lambda b, g=group: make_batch_refresh(model, axes, group=g)(
         b, params, jnp.asarray(True)))(batch) for group in (8, 4, 2, 1)]
-    for (out, err), (k, (st, m)) in itertools.product(outs, enumerate(zip(states, moved))):
+    members = enumerate(zip(states, moved, strict=True))
+    for (out, err), (k, (st, m)) in itertools.product(outs, members):
         assert not np.any(np.asarray(err))
         got = jax.tree_util.tree_map(lambda x, k=k: x[k], out)
         if not m:
@@ -323,7 +325,7 @@ def _missing_pairs_along_a_pull(refresh_every):
         b = state.bonds
         occ = np.asarray(b.occupied)
         table = {tuple(sorted(p)) for p in zip(np.asarray(b.i)[occ].tolist(),
-                                               np.asarray(b.j)[occ].tolist())}
+                                               np.asarray(b.j)[occ].tolist(), strict=True)}
         missing.append(len(near - table))
     return missing
 

@@ -2,8 +2,7 @@
 
 import numpy as np
 
-from nanogel_jax.analysis.weibull import (fit_least_squares, fit_maximum_likelihood,
-                                          weibull_cdf)
+from nanogel_jax.analysis.weibull import fit_least_squares, fit_maximum_likelihood, weibull_cdf
 
 SIGMA_B, M, N = 0.025, 4.0, 8
 SIGMA = np.linspace(0.012, 0.04, 10)  # the realistic design: 8 realisations at 10 stresses

@@ -122,7 +122,7 @@ def pooled_weibull(results: dict) -> dict | None:
         broken, total = {}, {}
         for n in parts:
             e = results[n]["per_P"][P]
-            for sigma, k in zip(e["sigma"], e["n_broken"]):
+            for sigma, k in zip(e["sigma"], e["n_broken"], strict=True):
                 broken[sigma] = broken.get(sigma, 0) + int(k)
                 total[sigma] = total.get(sigma, 0) + int(e["n"])
         sigma = sorted(broken)
@@ -169,7 +169,8 @@ def _strength_maximum(wb: dict) -> dict:
                          "step's bracket) is at an interior P and its 95% interval lies "
                          "above both ends'",
             "measured": ", ".join(f"P {P}: {fmt(e)} [{fmt(lo, digits=3)}, "
-                                  f"{fmt(hi, digits=3)}]" for P, (e, lo, hi) in zip(Ps, iv)),
+                                  f"{fmt(hi, digits=3)}]"
+                                  for P, (e, lo, hi) in zip(Ps, iv, strict=True)),
             "holds": holds}
 
 
@@ -181,7 +182,7 @@ def rate_sweeps(results: dict) -> list[dict]:
 def rate_points(sweeps: list[dict], P: str) -> list[tuple[float, np.ndarray, float]]:
     """``(V, fracture strains, end strain)`` of one P over every sweep, by speed."""
     return sorted(((float(V), np.asarray(e, float), rs["end_strain"]) for rs in sweeps
-                   for V, e in zip(rs["rate"], rs["per_P"][P]["fracture_strain"])),
+                   for V, e in zip(rs["rate"], rs["per_P"][P]["fracture_strain"], strict=True)),
                   key=lambda row: row[0])
 
 
@@ -211,7 +212,7 @@ def _rate_maximum(sweeps: list[dict], P: str) -> dict:
             "measured": ", ".join(
                 f"V {V:g}: {fmt(m, e, digits=3)} ({n}"
                 + (f", {per_V[V][1]} not fractured" if per_V[V][1] else "") + ")"
-                for V, (m, e, n) in zip(Vs, stats)),
+                for V, (m, e, n) in zip(Vs, stats, strict=True)),
             "holds": holds}
 
 

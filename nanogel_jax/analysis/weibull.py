@@ -120,7 +120,10 @@ def fit_maximum_likelihood(sigma, n_broken, n) -> dict:
     note = _degenerate(sigma, k, n)
     if note:
         return _not_identified(note)
-    nll = lambda th: -log_likelihood(th, sigma, k, n)
+
+    def nll(th):
+        return -log_likelihood(th, sigma, k, n)
+
     p = np.clip(k / n, 0.5 / n, 1 - 0.5 / n)
     ls = stats.linregress(np.log(sigma), np.log(-np.log1p(-p)))
     m0 = ls.slope if ls.slope > 0 else 1.0
@@ -147,7 +150,9 @@ def fit_maximum_likelihood(sigma, n_broken, n) -> dict:
         return -r.fun
 
     def limit(index, direction):
-        g = lambda v: l_max - profile(index, v) - crit
+        def g(v):
+            return l_max - profile(index, v) - crit
+
         step, v = 0.05, theta[index]
         for _ in range(80):
             w = v + direction * step

@@ -143,7 +143,8 @@ def _tables(results: dict) -> dict:
     if sweeps:
         t["rate_sweep_units"] = sweeps[0].get("unit_labels", {}).get("speed", "d/tau")
         t["rate_sweep"] = {
-            P: {f"{V:g}": {**dict(zip(("mean", "sem", "n_fractured"), statistics.mean_sem(e))),
+            P: {f"{V:g}": {**dict(zip(("mean", "sem", "n_fractured"), statistics.mean_sem(e),
+                                      strict=True)),
                            "n": len(e), "end_strain": end}
                 for V, e, end in rate_points(sweeps, P)}
             for P in sweeps[0]["per_P"]}
@@ -199,9 +200,9 @@ def _rate_curves(sweeps: list[dict]) -> dict[float, dict]:
             "fracture_strain": [e for _, e, _ in rows],
             "n_fractured": [int(f.sum()) for f in ok],
             "fracture_strain_mean": [np.mean(e[f]) if f.any() else np.nan
-                                     for (_, e, _), f in zip(rows, ok)],
+                                     for (_, e, _), f in zip(rows, ok, strict=True)],
             "fracture_strain_std": [np.std(e[f], ddof=1) if f.sum() > 1 else np.nan
-                                    for (_, e, _), f in zip(rows, ok)]}
+                                    for (_, e, _), f in zip(rows, ok, strict=True)]}
     return curves
 
 
@@ -284,7 +285,8 @@ def _markdown(summary: dict) -> str:
             ml, ls = e["maximum_likelihood"], e["least_squares"]
             n = sorted(set(np.atleast_1d(e["n"]).tolist()))
             rows.append([P, "/".join(str(k) for k in n),
-                         ", ".join(f"{s:g}: {p:.2f}" for s, p in zip(e["sigma"], e["p_break"])),
+                         ", ".join(f"{s:g}: {p:.2f}"
+                                   for s, p in zip(e["sigma"], e["p_break"], strict=True)),
                          f"{fmt(ml['sigma_b'])} {_ci(ml['sigma_b_ci95'])}",
                          f"{fmt(ml['m'], digits=3)} {_ci(ml['m_ci95'])}",
                          fmt(ls["sigma_b"]), fmt(ls["m"], digits=3)])

@@ -118,7 +118,8 @@ def make_external_force(loading: Loading, n_nodes: int):
 
 
 def memory_target(geom: ReferenceGeometry):
-    r"""Build ``target(x, params) -> (Gamma(x) (E,3,3), log J(x) (E,))``, the memory's fixed point."""
+    r"""Build ``target(x, params) -> (Gamma(x) (E,3,3), log J(x) (E,))``, the memory's
+    fixed point."""
 
     def target(x, params):
         x_el = gather(x, geom)
@@ -128,7 +129,8 @@ def memory_target(geom: ReferenceGeometry):
 
 
 def make_acceleration(body: Body, loading: Loading, form: str = DEFAULT_FORM):
-    """Build ``acceleration(t, x, v, theta, phi, params) -> (N, 2)`` (constrained, with friction)."""
+    """Build ``acceleration(t, x, v, theta, phi, params) -> (N, 2)`` (constrained, with
+    friction)."""
     forces = make_forces(form)
     external = make_external_force(loading, body.n_nodes)
     geom = body.geom
@@ -175,7 +177,8 @@ def make_step(body: Body, loading: Loading, form: str = DEFAULT_FORM, integrator
 
 
 def initial_state(body: Body, params: GelParams, x0=None) -> GelState:
-    r"""Rest state: :math:`\dot x = 0`, :math:`\theta = \Gamma^0`, :math:`\varphi = \log\lambda_\perp`.
+    r"""Rest state: :math:`\dot x = 0`, :math:`\theta = \Gamma^0`,
+    :math:`\varphi = \log\lambda_\perp`.
 
     ``x0`` ``(N, 2)`` (default: the undeformed positions) places the nodes after an
     instantaneous deformation; the memory still holds the undeformed relaxed state.

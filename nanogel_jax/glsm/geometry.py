@@ -36,7 +36,8 @@ def doubled_area(x_el):
 
 
 def area_gradient(x_el):
-    r""":math:`\partial(2a)/\partial x_n = e_3 \times d_n = (-d_{n,y}, d_{n,x})`; ``(..., 3, 2)``."""
+    r""":math:`\partial(2a)/\partial x_n = e_3 \times d_n = (-d_{n,y}, d_{n,x})`;
+    ``(..., 3, 2)``."""
     d = edge_vectors(x_el)
     return jnp.stack([-d[..., 1], d[..., 0]], axis=-1)
 
@@ -54,22 +55,26 @@ def gamma(x_el):
 
 
 def metric_trace(metric, x_el):
-    r""":math:`\sum_{nm} M_{nm}\, x_n\cdot x_m` for a per-element metric ``(..., 3, 3)``; ``(...)``."""
+    r""":math:`\sum_{nm} M_{nm}\, x_n\cdot x_m` for a per-element metric ``(..., 3, 3)``;
+    ``(...)``."""
     return jnp.einsum("...nm,...nk,...mk->...", metric, x_el, x_el)
 
 
 def first_invariant(x_el, gamma0, lambda_perp):
-    r""":math:`I_1 = \sum_{nm}\Gamma^0_{nm}\, x_n\cdot x_m + \lambda_\perp^2 = \operatorname{tr} C`; ``(...)``."""
+    r""":math:`I_1 = \sum_{nm}\Gamma^0_{nm}\, x_n\cdot x_m + \lambda_\perp^2
+    = \operatorname{tr} C`; ``(...)``."""
     return metric_trace(gamma0, x_el) + lambda_perp**2
 
 
 def jacobian(x_el, two_A0, lambda_perp):
-    r""":math:`J = \lambda_\perp\, e_3\cdot(d_1\times d_2)/(2A_0)`; ``(..., 3, 2), (...) -> (...)``."""
+    r""":math:`J = \lambda_\perp\, e_3\cdot(d_1\times d_2)/(2A_0)`;
+    ``(..., 3, 2), (...) -> (...)``."""
     return lambda_perp * doubled_area(x_el) / two_A0
 
 
 def deformation_gradient(x_el, X_el):
-    r"""In-plane :math:`F = \sum_n x_n \otimes \nabla_X N_n`, :math:`\nabla_X N_n = (e_3\times D_n)/(2A_0)`.
+    r"""In-plane :math:`F = \sum_n x_n \otimes \nabla_X N_n`,
+    :math:`\nabla_X N_n = (e_3\times D_n)/(2A_0)`.
 
     ``(..., 3, 2), (..., 3, 2) -> (..., 2, 2)`` with ``F[..., i, j] = dx_i/dX_j``.
     """

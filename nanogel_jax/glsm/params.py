@@ -89,7 +89,7 @@ def validate(params: GelParams) -> GelParams:
         value = getattr(params, name)
         if isinstance(value, jax.core.Tracer):
             continue
-        if hasattr(value, "shape") and getattr(value, "shape") != ():
+        if hasattr(value, "shape") and value.shape != ():
             raise TypeError(f"{name} ({meaning}) must be a scalar, got shape {value.shape}")
         try:
             number = float(value)

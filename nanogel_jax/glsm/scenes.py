@@ -258,7 +258,8 @@ def analytic_holding_force(mode: str, held_strain: float, t, params: GelParams):
         return float(p.H0) * A0 * kernel * held_strain / h
     s = np.sqrt(1.0 + held_strain)
     r0 = 1.0 / SQRT3
-    dU = kernel * (2 * s - 2 / s) + 2 * float(p.K) * (np.log(float(p.lambda_perp)) + 2 * np.log(s)) / s
+    volumetric = 2 * float(p.K) * (np.log(float(p.lambda_perp)) + 2 * np.log(s)) / s
+    dU = kernel * (2 * s - 2 / s) + volumetric
     return float(p.H0) * A0 / (3 * r0) * dU
 
 

@@ -171,8 +171,8 @@ def value_and_grad(
 
     fn = cache.cached(model, "gradients", key, build)
     theta = _theta(params, wrt, state.positions.dtype)
-    (value, (recs, err)), grads = _grown(model, state, lambda st: fn(theta, st, params, xs,
-                                                                     start), lambda out: out[0][1][1])
+    (value, (recs, err)), grads = _grown(
+        model, state, lambda st: fn(theta, st, params, xs, start), lambda out: out[0][1][1])
     return (np.asarray(value), {k: np.asarray(v) for k, v in grads.items()},
             {k: np.asarray(v) for k, v in recs.items()})
 

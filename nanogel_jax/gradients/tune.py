@@ -129,20 +129,20 @@ def fit(
     converged = False
     for it in range(n_iter):
         values, jac = zip(*(from_unconstrained(float(zi), transforms[n])
-                            for zi, n in zip(np.asarray(z), wrt)))
-        current = params.replace(**dict(zip(wrt, values)))
+                            for zi, n in zip(np.asarray(z), wrt, strict=True)), strict=True)
+        current = params.replace(**dict(zip(wrt, values, strict=True)))
         loss, grads = objective(current)
         loss = float(loss)
-        gz = jnp.array([float(grads[n]) * j for n, j in zip(wrt, jac)])
+        gz = jnp.array([float(grads[n]) * j for n, j in zip(wrt, jac, strict=True)])
         row = {"iteration": it, "loss": loss, "grad_norm": float(jnp.linalg.norm(gz)),
-               **dict(zip(wrt, values))}
+               **dict(zip(wrt, values, strict=True))}
         history.append(row)
         if report is not None:
             report(f"iter {it:4d}  loss {loss:.6e}  |grad_z| {row['grad_norm']:.3e}  "
-                   + "  ".join(f"{n} {v:.6g}" for n, v in zip(wrt, values)))
+                   + "  ".join(f"{n} {v:.6g}" for n, v in zip(wrt, values, strict=True)))
         if not math.isfinite(loss):
             raise FloatingPointError(f"loss became {loss} at iteration {it} with "
-                                     f"{dict(zip(wrt, values))}")
+                                     f"{dict(zip(wrt, values, strict=True))}")
         if loss < best[0]:
             best = (loss, current)
         if loss <= loss_tol or row["grad_norm"] <= gtol:
@@ -244,7 +244,7 @@ def fit_ensemble_curve(model, states, params: Params, target_samples, *, wrt, n_
     jac = np.stack([est["grad"][observable][n] for n in wrt], axis=1)
     se = delta_method_stderr(jac, np.atleast_2d(cov))
     return FitResult(params=fitted, history=res.history, converged=res.converged,
-                     stderr=dict(zip(wrt, map(float, se))))
+                     stderr=dict(zip(wrt, map(float, se), strict=True)))
 
 
 def yield_fracture_loss(curve, strain, target_yield: float, target_fracture_strain: float,

@@ -35,7 +35,7 @@ def rate_figure(curves: dict[float, dict], end_strain: float | None = None,
         if "fracture_strain" in c:
             members = [np.asarray(r, float) for r in c["fracture_strain"]]
             n = np.array([len(r) for r in members])
-            for V, r in zip(rate, members):
+            for V, r in zip(rate, members, strict=True):
                 ax.plot(np.full(np.isfinite(r).sum(), V), r[np.isfinite(r)], ".", ms=4,
                         alpha=0.5, color=color)
         else:
@@ -48,7 +48,7 @@ def rate_figure(curves: dict[float, dict], end_strain: float | None = None,
             ax.plot(rate[censored] * shift, ends[censored], "^", mfc="none", ms=9, color=color,
                     label=f"P = {P:g}: not fractured by the end (count)")
             for V, e, m in zip(rate[censored] * shift, ends[censored],
-                               (n - fractured)[censored]):
+                               (n - fractured)[censored], strict=True):
                 ax.annotate(str(m), (V, e), textcoords="offset points", xytext=(6, -3),
                             fontsize=7, color=color)
     ax.set_xscale("log")

@@ -31,7 +31,7 @@ def validation_figure(rows: list[dict], setting: str, near: float = 0.025):
                     key=lambda c: (np.prod([int(n) for n in c[0].split("x")]), -c[1]))
     plt = _agg()
     fig, axes = plt.subplots(1, len(checks), figsize=(3.3 * len(checks), 4.2), squeeze=False)
-    for ax, (sample, V) in zip(axes[0], checks):
+    for ax, (sample, V) in zip(axes[0], checks, strict=True):
         lo, hi = np.inf, -np.inf
         lines = [f"{sample}, V = {V:g} d/tau"]
         here = (r for r in mine if r["sample"] == sample and r["V"] == V)

@@ -54,7 +54,7 @@ def preparation_stats(args) -> int:
         state = finish_preparation(model, equilibrated, p, notch)
         counts = {k: np.asarray(v) for k, v in bond_counts(state.bonds).items()}
         obs = observable(("labile_saturation", "stable_fraction", "fractured"))
-        per_member = {k: np.asarray(jax.vmap(lambda st, f=f: f(model, st, p))(state))
+        per_member = {k: np.asarray(jax.vmap(lambda st, f=f, p=p: f(model, st, p))(state))
                       for k, f in obs.items()}
         sat, frac, apart = (per_member[k] for k in obs)
         inter_row = _inter_row_bonds(model, state)

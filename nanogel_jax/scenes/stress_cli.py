@@ -56,8 +56,8 @@ def _constant_stress(args, fit: bool) -> int:
                                 overwrite=args.overwrite)
     print(samples.describe(model))
     # every (P, stress, seed) is one member; all of them go through one batch
-    points = [(P, sigma, sigma_model) for P in Ps for sigma, sigma_model in zip(sigmas,
-                                                                              model_sigmas)]
+    points = [(P, sigma, sigma_model) for P in Ps
+              for sigma, sigma_model in zip(sigmas, model_sigmas, strict=True)]
     seeds_of = {f"{P:g}/{sigma:g}": samples.seeds(n) for n, (P, sigma, _) in enumerate(points)}
     seeds = np.concatenate(list(seeds_of.values()))
     point = np.repeat(np.arange(len(points)), args.seeds)

@@ -77,7 +77,7 @@ def stretch_command(args) -> int:
             # far): --resume continues an interrupted pull with the same numbers
             ckpt = folder / f"checkpoint_{name}.npz"
             frames = folder / f"checkpoint_{name}_frames.npz"
-            before = {P: member(state, m) for P, m in zip(group, first)}
+            before = {P: member(state, m) for P, m in zip(group, first, strict=True)}
             start, snaps = None, {P: [] for P in group}
             if ckpt.exists():
                 state, *start = load_checkpoint(ckpt, model, state.positions.dtype)
@@ -85,7 +85,7 @@ def stretch_command(args) -> int:
                                      state.positions.dtype)
 
             def on_chunk(state, records, done, rows):
-                for P, m in zip(group, first):  # while it is pulled
+                for P, m in zip(group, first, strict=True):  # while it is pulled
                     if np.any(rows == m):
                         row = int(np.flatnonzero(rows == m)[0])
                         snaps[P].append((done // rec_every, member(state, row)))
@@ -197,7 +197,7 @@ def _load_frames(path, model, group, records: int, dtype) -> dict:
         return snaps
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
-    for f, (P, n) in enumerate(zip(arrays["frame_P"], arrays["frame_records"])):
+    for f, (P, n) in enumerate(zip(arrays["frame_P"], arrays["frame_records"], strict=True)):
         if n > records:
             continue  # written after the checkpoint it belongs to
         prefix = f"f{f}_"

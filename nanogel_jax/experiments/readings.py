@@ -16,8 +16,8 @@ and the checkpoints of unfinished pulls are committed):
   seeds 0-15) and 1e-3 d/tau (seeds 0-87), to strain 0.45; and ``fast`` against the
   default on 12x15 at 1.67e-4 d/tau (the headline ``bond`` pulls' speed; 8 seeds, to
   strain 0.25) and on 8x10 at 5e-5 and 1.67e-5 d/tau (the rate sweep's 3e-4 and 1e-4
-  d/tau_bond; 8 seeds, to strain 0.2). The settings, criteria and the table:
-  :mod:`nanogel_jax.experiments.validation`.
+  d/tau_bond; 8 seeds, and seeds 8-15 at 1.67e-5, to strain 0.2). The settings,
+  criteria and the table: :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each
   chemistry (``pair``, ``any``), 8 paired seeds, P = 0.8 and 1, to strain 0.6. RK4
@@ -50,6 +50,7 @@ from .validation import (
     FASTER,
     FASTER_OWN_DRAWS,
     LARGE_SPEEDS,
+    SLOW_SWEEP_EXTRA_SEEDS,
     SLOW_SWEEP_SPEEDS,
     SPEED_EXTRA_SEEDS,
     SWEEP_EXTRA_SEEDS,
@@ -96,8 +97,9 @@ def plans() -> dict:
             for setting in (DEFAULT, FAST):
                 add(setting, w, seeds)
     for w in SLOW_SWEEP_SPEEDS:  # the fast preset at the rate sweep's slower end
-        for setting in (DEFAULT, FAST):
-            add(setting, w)
+        for seeds in (None, *SLOW_SWEEP_EXTRA_SEEDS[w]):
+            for setting in (DEFAULT, FAST):
+                add(setting, w, seeds)
     for w in LARGE_SPEEDS:  # the fast preset on 12x15, to the default's end
         for setting in (DEFAULT, FAST):
             add(setting, w, rows=12, cols=15)

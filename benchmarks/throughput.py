@@ -35,14 +35,25 @@ from nanogel_jax.step import make_step  # noqa: E402
 SPEED = 5e-4
 
 
-def machine() -> dict:
-    cpu = platform.processor()
+def _cpuinfo() -> dict:
+    """The first processor's fields of ``/proc/cpuinfo`` (empty where there is none)."""
     try:
         with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+            lines = f.read().split("\n\n")[0].splitlines()
+    except OSError:
+        return {}
+    return {k.strip(): v.strip() for k, _, v in (line.partition(":") for line in lines)}
+
+
+def machine() -> dict:
+    """What ran a benchmark. A virtual machine's model name ("AMD EPYC") does not tell its
+    processor generations apart, so the family, model and stepping are kept too: the same
+    code's step time differs between them by more than most changes gain."""
+    info = _cpuinfo()
+    cpu = info.get("model name", platform.processor())
+    generation = "/".join(info.get(k, "?") for k in ("cpu family", "model", "stepping"))
+    return {"cpu": cpu, "cpu_family_model_stepping": generation,
+            "cores": os.cpu_count(), "platform": platform.platform(),
             "python": platform.python_version(), "jax": jax.__version__,
             "backend": jax.default_backend(), "numpy": np.__version__,
             "devices": jax.local_device_count(),  # one per core under nanogel_jax.cores

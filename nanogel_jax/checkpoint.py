@@ -10,7 +10,9 @@ the static parts of the state (the neighbour-list functions) come from the model
 loaded for. A file of format 1 (written before the bond table carried its force list)
 is read too: its force list is derived from its slots on loading; so is a file of
 format 2 (written before the state carried its position residual,
-``NetworkState.position_residual``), whose residual is zero.
+``NetworkState.position_residual``), whose residual is zero, and a file of format 2 or
+3 (written before the force list kept its slots' nodes, ``BondTable.force_i`` and
+``force_j``), whose nodes are read from its slots.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from . import incident, io
 from .model import Model, init_state
 from .state import FORCE_LIST_FIELDS, NetworkState
 
-FORMAT = 3
+FORMAT = 4
 
 
 def _header(model: Model, state: NetworkState, prepared: dict | None) -> dict:
@@ -58,9 +60,9 @@ def state_arrays(model: Model, state: NetworkState,
 def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"):
     """The state of :func:`state_arrays`' output (see :func:`load_state`)."""
     header = json.loads(str(arrays["header"]))
-    if header.get("format") not in (1, 2, FORMAT):
+    if header.get("format") not in (1, 2, 3, FORMAT):
         raise ValueError(f"{source} has state format {header.get('format')!r}; this "
-                         f"version reads formats 1, 2 and {FORMAT}")
+                         f"version reads formats 1 to {FORMAT}")
     t = model.topology
     if header["sample"] != [t.rows, t.cols]:
         raise ValueError(f"{source} holds a {header['sample'][0]}x{header['sample'][1]} "
@@ -70,7 +72,9 @@ def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"
         raise ValueError(f"{source} holds a {header['dtype']} state, {want} was asked for "
                          f"(enable x64 or pass dtype={header['dtype']!r})")
     template = init_state(model, 0, want)
-    if header["format"] < 3:  # the same leaves without the position residual
+    if header["format"] < 4:  # the same leaves without the force list's nodes
+        template = template.replace(bonds=template.bonds.replace(force_i=None, force_j=None))
+    if header["format"] < 3:  # ... without the position residual
         template = template.replace(position_residual=None)
     if header["format"] == 1:  # ... and without the force list
         template = template.replace(bonds=template.bonds.replace(
@@ -83,7 +87,22 @@ def state_from_arrays(arrays, model: Model, dtype=None, source: str = "the file"
     state = jax.tree_util.tree_unflatten(treedef, leaves)
     if header["format"] < 3:
         state = state.replace(position_residual=jnp.zeros_like(state.positions))
-    return _with_force_list(model, state) if header["format"] == 1 else state
+    if header["format"] == 1:
+        return _with_force_list(model, state)
+    return _with_force_nodes(state) if header["format"] < 4 else state
+
+
+def _with_force_nodes(state: NetworkState) -> NetworkState:
+    """``state`` (one realisation or a batch) with the nodes of its force list's slots
+    (0 for an empty entry) read from its slots."""
+    b = state.bonds
+    held = b.force_slot < b.capacity
+    at = jnp.minimum(b.force_slot, b.capacity - 1)
+
+    def nodes(ends):
+        return jnp.where(held, jnp.take_along_axis(ends, at, axis=-1), 0).astype(jnp.int32)
+
+    return state.replace(bonds=b.replace(force_i=nodes(b.i), force_j=nodes(b.j)))
 
 
 def _with_force_list(model: Model, state: NetworkState) -> NetworkState:

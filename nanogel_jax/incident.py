@@ -78,14 +78,15 @@ def exerts_force(bonds: BondTable):
 
 
 def force_lists(i, j, listed, n_perimeter: int, capacity: int, incident_capacity: int):
-    """The force list of the slots ``listed`` (jit-able): ``(force_slot[F],
-    force_incident[Mf, Np], force_sign[Mf, Np], overflow)``.
+    """The force list of the slots ``listed`` (jit-able): ``(force_slot[F], force_i[F],
+    force_j[F], force_incident[Mf, Np], force_sign[Mf, Np], overflow)``.
 
-    ``force_slot`` holds the listed slots in ascending order (``C`` past the last), and
-    its incident lists are :func:`incident_lists` of the listed pairs, so every node
-    meets its listed slots in the order of its full incident list (its ``i`` ends, then
-    its ``j`` ends, each by slot index): the per-node sums of the forces add the same
-    non-zero terms in the same order, bit for bit.
+    ``force_slot`` holds the listed slots in ascending order (``C`` past the last),
+    ``force_i``, ``force_j`` their nodes (0 past the last), and its incident lists are
+    :func:`incident_lists` of the listed pairs, so every node meets its listed slots in
+    the order of its full incident list (its ``i`` ends, then its ``j`` ends, each by slot
+    index): the per-node sums of the forces add the same non-zero terms in the same
+    order, bit for bit.
     """
     C = i.shape[0]
     slot = jnp.nonzero(listed, size=capacity, fill_value=C)[0].astype(jnp.int32)
@@ -93,7 +94,7 @@ def force_lists(i, j, listed, n_perimeter: int, capacity: int, incident_capacity
     at = jnp.minimum(slot, C - 1)
     fi, fj = jnp.where(held, i[at], 0), jnp.where(held, j[at], 0)
     incident, sign, _, _, over = incident_lists(fi, fj, held, n_perimeter, incident_capacity)
-    return slot, incident, sign, over | (jnp.sum(listed) > capacity)
+    return slot, fi, fj, incident, sign, over | (jnp.sum(listed) > capacity)
 
 
 def list_forces(bonds: BondTable, capacity: int | None = None,
@@ -107,10 +108,11 @@ def list_forces(bonds: BondTable, capacity: int | None = None,
     if capacity is None:
         return bonds, jnp.array(False)
     listed = exerts_force(bonds)
-    slot, incident, sign, over = force_lists(bonds.i, bonds.j, listed,
-                                             bonds.incident.shape[-1], capacity,
-                                             incident_capacity)
-    return bonds.replace(listed=listed, force_slot=slot, force_incident=incident,
+    slot, fi, fj, incident, sign, over = force_lists(bonds.i, bonds.j, listed,
+                                                     bonds.incident.shape[-1], capacity,
+                                                     incident_capacity)
+    return bonds.replace(listed=listed, force_slot=slot, force_i=fi, force_j=fj,
+                         force_incident=incident,
                          force_sign=sign.astype(bonds.weight.dtype)), over
 
 
@@ -130,8 +132,32 @@ def relist_if_changed(bonds: BondTable, batch_axis: str | None = None):
         b, over = list_forces(b)
         return b, jnp.where(over, FORCE_LIST_OVERFLOW, 0).astype(jnp.int32)
 
-    bonds, err = jax.lax.cond(changed, relist, lambda b: (b, jnp.int32(0)), bonds)
+    bonds, err = _maybe(changed, relist, (bonds, jnp.int32(0)))
     return bonds, err, changed
+
+
+def _maybe(predicate, fn, carry):
+    """``fn(carry[0])`` (a ``(bonds, error_bits)`` pair, as ``carry``) where the scalar
+    ``predicate`` holds, else ``carry``: a loop of zero or one pass, whose carry is
+    updated in place (a ``lax.cond`` copies what its untaken branch passes through, the
+    four arrays of the force list twice a step; benchmarks/NOTES.md 30)."""
+    def body(c):
+        return False, fn(c[1][0])
+
+    return jax.lax.while_loop(lambda c: c[0], body, (predicate, carry))[1]
+
+
+def relist_held(bonds: BondTable, relisted, held, batch_axis: str | None = None):
+    """The force list of a step that relisted (``relisted``, shared by the batch) and then
+    was held (``held``: frozen, or an error bit set; its weights are already back to
+    those of the step's start): rebuilt from those slots, it is the list the step
+    started with, since a list is a function of its slots. Under ``vmap`` with
+    ``batch_axis`` the batch rebuilds as one (a list rebuilt from the slots it holds is
+    the same list)."""
+    again = relisted & held
+    if batch_axis is not None:
+        again = jax.lax.psum(again.astype(jnp.int32), batch_axis) > 0
+    return _maybe(again, lambda b: (list_forces(b)[0], jnp.int32(0)), (bonds, jnp.int32(0)))[0]
 
 
 def force_table(bonds: BondTable) -> BondTable:
@@ -151,7 +177,7 @@ def force_table(bonds: BondTable) -> BondTable:
     held = s < bonds.capacity
     zeros = jnp.zeros(s.shape, jnp.int32)
     return BondTable(
-        i=at(bonds.i, 0), j=at(bonds.j, 0), occupied=held, weight=at(bonds.weight, 0),
+        i=bonds.force_i, j=bonds.force_j, occupied=held, weight=at(bonds.weight, 0),
         labile=at(bonds.labile, False), bonded=at(bonds.bonded, False),
         incident=bonds.force_incident, incident_sign=bonds.force_sign, rank_i=zeros,
         rank_j=zeros)
@@ -163,5 +189,6 @@ __all__ = [
     "force_lists",
     "list_forces",
     "relist_if_changed",
+    "relist_held",
     "force_table",
 ]

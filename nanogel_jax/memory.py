@@ -6,7 +6,7 @@ with ``K`` unit neighbours each, and float size ``f``:
 
 .. math::
 
-   B_\text{state} = C\,(20 + f) + N_p M\,(4 + f) + 4F + N_p M_f\,(4 + f)
+   B_\text{state} = C\,(20 + f) + N_p M\,(4 + f) + 12F + N_p M_f\,(4 + f)
                     + U\,(58 f + 4 K)
 
 (slot indices, masks, weights and ranks; incident lists and signs; the force list and
@@ -56,7 +56,7 @@ def state_bytes(n_slots: int, n_perimeter: int, incident: int, n_units: int,
                 force_incident: int = 0) -> int:
     """Bytes of one realisation's state (the module docstring's :math:`B_\\text{state}`)."""
     f = itemsize
-    return int(n_slots * (20 + f) + n_perimeter * incident * (4 + f) + 4 * force_slots
+    return int(n_slots * (20 + f) + n_perimeter * incident * (4 + f) + 12 * force_slots
                + n_perimeter * force_incident * (4 + f)
                + n_units * (58 * f + 4 * unit_neighbours))
 

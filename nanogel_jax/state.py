@@ -23,9 +23,11 @@ These are derived from ``i, j`` at every candidate refresh.
 Without excluded volume only a connected or once-bonded slot exerts a force (about
 half of them in a prepared sample), so the step computes the forces over a second,
 shorter list of those slots (``incident.force_table``): ``force_slot[F]`` (their slot
-indices in ascending order, ``C`` for an empty entry), their own incident lists
-``force_incident[Mf, Np]``, ``force_sign`` (entries index ``force_slot``; ``F`` for an
-empty one) and ``listed[C]``, which slots the list holds. They are derived from the
+indices in ascending order, ``C`` for an empty entry), their nodes ``force_i[F]``,
+``force_j[F]`` (0 for an empty entry; kept with the list, so a step does not gather
+them from the table), their own incident lists ``force_incident[Mf, Np]``,
+``force_sign`` (entries index ``force_slot``; ``F`` for an empty one) and ``listed[C]``,
+which slots the list holds. They are derived from the
 slots as well: rebuilt at every refresh and whenever a step's bond events change which
 slots exert a force (a pair bonding for the first time; a model without reformation
 never adds one). A table built without them (``None``) is used whole; a table changed
@@ -50,7 +52,8 @@ NEIGHBOUR_OVERFLOW = 16
 FORCE_LIST_OVERFLOW = 32
 OVERFLOW_BITS = SLOT_OVERFLOW | INCIDENT_OVERFLOW | NEIGHBOUR_OVERFLOW | FORCE_LIST_OVERFLOW
 # The fields of a BondTable that make up its force list (derived from its slots).
-FORCE_LIST_FIELDS = ("listed", "force_slot", "force_incident", "force_sign")
+FORCE_LIST_FIELDS = ("listed", "force_slot", "force_i", "force_j", "force_incident",
+                     "force_sign")
 
 ERROR_NAMES = {
     NONFINITE_POSITIONS: "node positions became non-finite",
@@ -90,6 +93,8 @@ class BondTable:
     rank_j: Any  # int32[C]
     listed: Any = None  # bool[C]
     force_slot: Any = None  # int32[F]
+    force_i: Any = None  # int32[F]
+    force_j: Any = None  # int32[F]
     force_incident: Any = None  # int32[Mf, Np]
     force_sign: Any = None  # float[Mf, Np]
 

@@ -40,7 +40,7 @@ from . import bond_updates, candidates, incident, integrators, potentials
 from .integrators import summation
 from .model import Model
 from .params import Params
-from .state import FORCE_LIST_FIELDS, NONFINITE_POSITIONS, BondTable, NetworkState
+from .state import NONFINITE_POSITIONS, BondTable, NetworkState
 
 
 def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | None = None,
@@ -80,7 +80,6 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
                 model.new_pair_labile(state.key, params, state.positions.dtype))
         # shared by the kinetics and the integrator's first stage
         geometry = potentials.slot_components(state.positions, bonds)
-        refreshed = bonds
         bonds, kerr, log_prob = update(state, bonds, geometry[2], params, x)
         relisted = False
         if forming:  # only a pair bonding for the first time adds to the force list
@@ -114,9 +113,7 @@ def make_step(model: Model, bond_update: str = "stochastic", batch_axis: str | N
         bonds = bonds.replace(weight=keep(state.bonds.weight, bonds.weight),
                               bonded=keep(state.bonds.bonded, bonds.bonded))
         if forming and bonds.force_slot is not None:  # a rebuilt list is kept with its step
-            bonds = jax.lax.cond(relisted, lambda b: b.replace(**{
-                f: keep(getattr(refreshed, f), getattr(b, f)) for f in FORCE_LIST_FIELDS}),
-                lambda b: b, bonds)
+            bonds = incident.relist_held(bonds, relisted, held, batch_axis)
         return state.replace(
             positions=keep(state.positions, positions),
             position_residual=keep(state.position_residual, residual),

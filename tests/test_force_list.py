@@ -96,6 +96,33 @@ def test_a_pair_bonding_for_the_first_time_is_listed_by_the_step():
                                rtol=0, atol=1e-6)
 
 
+def test_a_step_that_fails_after_relisting_keeps_the_list_of_its_start():
+    """A step whose events bond a pair for the first time (replayed weights) and whose
+    motion then goes non-finite commits only its error bit: its bonds, force list
+    included, are those it started with; its batchmate, which does not fail, keeps the
+    new bond and lists it (the batch relists as one)."""
+    from nanogel_jax.state import NONFINITE_POSITIONS
+
+    model = ng.make_model(2, 4, loading="stress")
+    params = ng.Params(stress=0.05, P=0.0)
+    start = ng.stack_states([ng.init_state(model, s) for s in range(2)])
+    start = start.replace(positions=start.positions.at[0, 3, 2, 0].set(jnp.nan))
+    x = jnp.stack([_with_a_new_bond(jax.tree_util.tree_map(jnp.asarray, ng.member(start, k)))
+                   .bonds.weight for k in range(2)])
+    fresh = np.flatnonzero(np.asarray(x[1] > start.bonds.weight[1]))
+    assert len(fresh) == 1 and not bool(start.bonds.listed[1, fresh[0]])
+    step = jax.jit(jax.vmap(ng.make_step(model, "replay", batch_axis="batch"),
+                            in_axes=(0, None, None, 0), axis_name="batch"))
+    after, _ = step(start, params, False, x)
+    error = np.asarray(after.error)
+    assert error[0] & NONFINITE_POSITIONS and error[1] == 0
+    for a, b in zip(jax.tree_util.tree_leaves(ng.member(after, 0).bonds),
+                    jax.tree_util.tree_leaves(ng.member(start, 0).bonds), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert bool(after.bonds.listed[1, fresh[0]])
+    _consistent(ng.member(after, 1).bonds)
+
+
 @pytest.mark.parametrize("integrator", ["rk4", "euler"])
 def test_runs_keep_the_list_consistent_with_the_slots(integrator):
     """A run in which refreshes and formations happen (stress at P = 0, a batch): after

@@ -251,7 +251,8 @@ def main_(argv=None) -> int:
     stretch_preset = stretch is not None and stretch[0] != "default"
     if stretch_preset and f"stretch{stretch[1]}" in data["rows"]:
         row["against_default"] = compare_stretch(row, data["rows"][f"stretch{stretch[1]}"])
-    data["machine"] = machine()
+    row["machine"] = machine()  # per row: rows of one file may come from different hosts
+    data["machine"] = row["machine"]  # the host of the last row written
     data["rows"][args.design] = row
     if stretch is not None:
         data["stretch_validation"] = pooled_stretch(data["rows"])

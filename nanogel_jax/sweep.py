@@ -32,6 +32,21 @@ from . import distributed, simulate
 from .model import Model
 from .params import Params
 
+CALL_STEPS = 20_000
+"""Most steps of one compiled call within a chunk (one record at least): a Ctrl-C or
+SIGTERM takes effect when the running call returns, so a slow pull whose chunk is
+millions of steps still stops within about one record's worth."""
+
+
+def call_steps(n: int, record_every: int) -> int:
+    """Steps of each compiled call of a chunk of ``n`` steps: the most whole records,
+    up to :data:`CALL_STEPS` steps (one record at least), that divide the chunk into
+    equal calls (so a chunk compiles one program, and its numbers are those of one
+    call over the whole chunk)."""
+    k = n // record_every
+    most = max(1, min(k, CALL_STEPS // record_every))
+    return record_every * max(d for d in range(1, most + 1) if k % d == 0)
+
 
 def compaction_sizes(batch: int, n_dev: int) -> list[int]:
     r"""The fixed sizes a batch of ``batch`` members shrinks to as its members finish:
@@ -191,6 +206,7 @@ def run(
             params, source, n_members)
         n = min(chunk_steps, n_steps - record_every * int(count[rows[real]].max()))
         state, traj = simulate.run(model, state, p, n, record_every=record_every,
+                                   chunk_steps=call_steps(n, record_every),
                                    observables=observables, stop=stop,
                                    progress=progress or False)
         k = n // record_every

@@ -2,6 +2,7 @@
 through it are tested in test_scenes_stretch.py and test_ensemble.py."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -88,3 +89,51 @@ def test_members_entering_later_record_on_their_own_clock():
     np.testing.assert_array_equal(left, [3, 3, 3, 3])  # each ran its own 200 steps
     for k in ("strain", "n_total"):
         np.testing.assert_array_equal(records[k], np.asarray(whole.records[k]))
+
+
+@pytest.mark.parametrize("n, every, most, want", [
+    (200, 50, 20_000, 200),  # a short chunk: one call
+    (850, 170, 100, 170),  # records longer than the cap: one record per call
+    (400, 50, 150, 100),  # the most whole records that split the chunk evenly
+    (350, 50, 150, 50),  # 7 records: no even split under the cap but one by one
+])
+def test_calls_split_a_chunk_into_equal_whole_records(monkeypatch, n, every, most, want):
+    from nanogel_jax import sweep
+
+    monkeypatch.setattr(sweep, "CALL_STEPS", most)
+    got = sweep.call_steps(n, every)
+    assert got == want and n % got == 0 and got % every == 0
+
+
+def test_a_chunk_split_into_calls_gives_the_numbers_of_one_call(monkeypatch):
+    """Calls of one record each (a stop within a record, not within the chunk) give the
+    records and the final state of the chunk in one call, bit for bit."""
+    import jax
+
+    import nanogel_jax as ng
+    from nanogel_jax import simulate, sweep
+
+    model = ng.make_model(3, 4, loading="velocity")
+    params = ng.Params(speed=5e-3)
+    batch = ng.prepare(model, ng.stack_states([ng.init_state(model, s) for s in range(2)]),
+                       params, n_equilibrate=10)
+    calls = []
+    run = simulate.run
+
+    def counted(*args, **kwargs):
+        calls.append(kwargs["chunk_steps"])
+        return run(*args, **kwargs)
+
+    monkeypatch.setattr(simulate, "run", counted)
+    out = {}
+    for most in (20_000, 50):
+        monkeypatch.setattr(sweep, "CALL_STEPS", most)
+        out[most] = sweep.run(model, batch, params, 200, record_every=50, chunk_steps=200,
+                              observables=("strain", "n_total", "stress"))
+    assert calls == [200, 50]
+    (one, rec_one, _, _), (split, rec_split, _, _) = out[20_000], out[50]
+    for k in rec_one:
+        np.testing.assert_array_equal(rec_split[k], rec_one[k])
+    for a, b in zip(jax.tree_util.tree_leaves(split), jax.tree_util.tree_leaves(one),
+                    strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

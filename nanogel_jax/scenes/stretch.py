@@ -84,7 +84,8 @@ class Stretch:
     max_strain: float = option_field(0.6, "end of the pull if not all have fractured")
     record_strain: float = option_field(0.002, "strain between records")
     chunk_records: int = option_field(
-        5, "records per compiled call (progress and early-stop granularity)")
+        5, "records per chunk (progress, checkpoint and early-stop granularity; it runs "
+        "as compiled calls of at most 20,000 steps or one record)")
     confirm_strain: float = option_field(
         0.01, "strain over which a sample must stay disconnected for its fracture to count "
         "(it then leaves the pull)")

@@ -16,7 +16,7 @@ and the checkpoints of unfinished pulls are committed):
   seeds 0-15) and 1e-3 d/tau (seeds 0-87), to strain 0.45; and ``fast`` against the
   default on 12x15 at 1.67e-4 d/tau (the headline ``bond`` pulls' speed; 8 seeds, to
   strain 0.25) and on 8x10 at 5e-5 and 1.67e-5 d/tau (the rate sweep's 3e-4 and 1e-4
-  d/tau_bond; 8 seeds, and seeds 8-15 at 1.67e-5, to strain 0.2). The settings,
+  d/tau_bond; 8 seeds, and seeds 8-31 at 1.67e-5, to strain 0.2). The settings,
   criteria and the table: :mod:`nanogel_jax.experiments.validation`.
 * ``headline``: the publication's stretch on 12x15 samples at V = 1e-3 in each units
   reading (``intra``: 1e-3 d/tau; ``bond``: 1e-3 d/tau_bond = 1.67e-4 d/tau) and each

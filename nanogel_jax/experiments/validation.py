@@ -44,7 +44,7 @@ LARGE_SPEEDS = (1.67e-4,)
 # the rate sweep's slower end on 8x10 (3e-4 and 1e-4 d/tau_bond): the preset ``fast``
 # against the default, both to the default's end strain there
 SLOW_SWEEP_SPEEDS = (5e-5, 1.67e-5)
-SLOW_SWEEP_EXTRA_SEEDS = {5e-5: (), 1.67e-5: EXTRA_SEEDS[:1]}
+SLOW_SWEEP_EXTRA_SEEDS = {5e-5: (), 1.67e-5: EXTRA_SEEDS[:3]}
 # (sample, speed in d/tau) of the table, in its order
 CHECKS = (*(("8x10", v) for v in (*SWEEP_SPEEDS, *VALIDATION_SPEEDS, *SLOW_SWEEP_SPEEDS)),
           *(("12x15", v) for v in LARGE_SPEEDS))

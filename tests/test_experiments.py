@@ -2,6 +2,7 @@
 checkpoint with the numbers of an uninterrupted run, and its claims read its records."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from nanogel_jax.experiments.validation import (
     fracture_verdict,
     stress_verdict,
 )
+from nanogel_jax.model import make_model
 
 TINY = PairedPull(3, 4, 5e-3, seeds=(0, 1), max_strain=0.1, integrator="euler", dt=0.04)
 
@@ -46,9 +48,9 @@ def test_interrupted_pull_resumes_bit_identical(tmp_path, monkeypatch):
     class Interrupt(Exception):
         pass
 
-    def interrupted(*args, on_chunk=None, **kwargs):
-        calls = []
+    calls = []
 
+    def interrupted(*args, on_chunk=None, **kwargs):
         def stop_after_two(*chunk):
             on_chunk(*chunk)
             calls.append(chunk[2])
@@ -62,8 +64,12 @@ def test_interrupted_pull_resumes_bit_identical(tmp_path, monkeypatch):
         run_pull(TINY, tmp_path / "resumed")
     assert (tmp_path / "resumed" / pull.CHECKPOINT).exists()
     assert not (tmp_path / "resumed" / io.RESULT).exists()
+    st = pull.pull_status(TINY, tmp_path / "resumed")  # where the interrupted pull stands
+    assert st["state"] == "partial" and st["done"] == calls[-1] < st["steps"]
+    assert 0 < st["strain"] < TINY.max_strain and st["wall_s"] > 0 and st["left_s"] > 0
     monkeypatch.setattr(pull, "run_stretch", stretch)
     resumed = run_pull(TINY, tmp_path / "resumed")
+    assert pull.pull_status(TINY, tmp_path / "resumed")["state"] == "finished"
     assert not (tmp_path / "resumed" / pull.CHECKPOINT).exists()  # finished: records only
     with np.load(tmp_path / "whole" / "records.npz") as a, \
             np.load(tmp_path / "resumed" / "records.npz") as b:
@@ -77,6 +83,30 @@ def test_interrupted_pull_resumes_bit_identical(tmp_path, monkeypatch):
         claims = stretch_claims(whole, {k: data[k] for k in data.files})
     assert claims["stable_only_loses"] == {"max_gain": 0, "max_labile": 0}
     assert np.isfinite(claims["later"]["mean"])
+
+
+def test_status_reads_each_pull_from_its_folder(tmp_path):
+    """Finished, not started and another experiment's folder, from their files alone;
+    the table has a line per pull and counts the states."""
+    from nanogel_jax.experiments.readings import status_table
+
+    src = Path(__file__).parent.parent / "docs" / "results" / "readings"
+    name = "8x10_V0.0003_rk40.01"
+    exp = plans()["validation"][name]
+    done = pull.pull_status(exp, src / name)
+    res = json.loads((src / name / io.RESULT).read_text())
+    assert done["state"] == "finished" and done["wall_s"] == res["wall_s"]
+    assert done["strain"] >= exp.max_strain - exp.record_strain
+    # the pull's steps: max_strain over V dt, in whole records
+    per_strain = exp.stretch().steps_per_strain(make_model(8, 10), exp.pull_params(0.8))
+    assert done["steps"] >= exp.max_strain * per_strain
+    assert done["steps"] < (exp.max_strain + exp.record_strain) * per_strain
+    assert pull.pull_status(exp, tmp_path / name)["state"] == "not started"
+    _unfinished_copy(tmp_path)  # a folder holding TINY's configuration
+    assert pull.pull_status(exp, tmp_path / "other")["state"] == "another experiment"
+    table = status_table({name: exp, "other": exp}, src).splitlines()
+    assert len(table) == 3 and table[0].startswith(name) and "finished" in table[0]
+    assert table[-1] == "1 finished, 1 not started"
 
 
 def _unfinished_copy(tmp_path):
@@ -135,7 +165,6 @@ def test_the_validation_pools_the_seed_blocks_finished_under_both_settings(tmp_p
     16 pairs, the same means, the paired interval of the 16; a block finished under one
     setting only is left out."""
     import shutil
-    from pathlib import Path
 
     from nanogel_jax.experiments.validation import DEFAULT, FASTER, _tag, validation_table
 
@@ -167,7 +196,6 @@ def test_a_block_whose_members_all_fractured_censors_nothing(tmp_path):
     and 0.36) and censor nothing; the pooled comparison keeps the first block's end
     (0.46, where RK4 members still held), and every P = 1 member fractured in both."""
     import shutil
-    from pathlib import Path
 
     from nanogel_jax.experiments.validation import DEFAULT, FASTER, _tag, validation_table
 
@@ -189,7 +217,6 @@ def test_a_block_whose_members_all_fractured_censors_nothing(tmp_path):
 
 def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_path):
     import shutil
-    from pathlib import Path
 
     from nanogel_jax.experiments.validation import (
         DEFAULT,
@@ -226,7 +253,6 @@ def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_pa
 def test_the_validation_figure_draws_every_paired_seed_at_its_strains():
     """One panel per sample and speed of the setting, every seed of both P at (default, fast), and
     the rows' pairs are the strains the relative difference is computed from."""
-    from pathlib import Path
 
     from nanogel_jax.experiments.validation import _relative_difference, validation_table
     from nanogel_jax.plotting import validation_figure

@@ -11,8 +11,9 @@ converted to :math:`d/\tau` before anything runs; reported stresses are converte
 
 The run folder holds ``experiment.json`` (the configuration), ``checkpoint.npz`` (the
 batch state and the records so far, rewritten after every chunk: an interrupted run
-resumes from its last chunk with the numbers of an uninterrupted one) and, once
-finished, ``result.json`` and ``records.npz``.
+resumes from its last chunk with the numbers of an uninterrupted one), ``wall.json``
+(the wall time spent on it, over every run that resumed it) and, once finished,
+``result.json`` and ``records.npz``. :func:`pull_status` reads how far a pull is.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from ..state import stack_states
 
 CONFIG = "experiment.json"
 CHECKPOINT = "checkpoint.npz"
+WALL = "wall.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,14 +137,14 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
     t0 = time.perf_counter()
     if (folder / CHECKPOINT).exists():
         start = load_checkpoint(folder / CHECKPOINT, model, jnp.float32)
-        wall0 = float(io.read_json(folder / "wall.json")["wall_s"])
+        wall0 = float(io.read_json(folder / WALL)["wall_s"])
     else:
         start = None
         wall0 = 0.0
 
     def on_chunk(state, records, done, rows):
         save_checkpoint(folder / CHECKPOINT, model, state, records, done, rows)
-        io.write_json(folder / "wall.json", {"wall_s": wall0 + time.perf_counter() - t0})
+        io.write_json(folder / WALL, {"wall_s": wall0 + time.perf_counter() - t0})
 
     state = _prepared(exp) if start is None else start[0]
     _, records, _ = run_stretch(model, state, params, exp.stretch(), progress=progress,
@@ -154,6 +156,42 @@ def run_pull(exp: PairedPull, folder: str | Path, progress: bool = False) -> dic
     io.write_json(folder / io.RESULT, result)
     (folder / CHECKPOINT).unlink(missing_ok=True)  # the records hold everything it held
     return result
+
+
+STATES = ("finished", "partial", "not started", "another experiment")
+
+
+def pull_status(exp: PairedPull, folder: str | Path) -> dict:
+    """Where ``exp`` stands in ``folder``, read from its files (nothing is compiled).
+
+    ``state`` is one of :data:`STATES`: ``"finished"`` (``result.json``), ``"partial"``
+    (a checkpoint that :func:`run_pull` resumes from), ``"not started"``, or ``"another
+    experiment"`` (the folder's ``experiment.json`` differs). ``steps`` is the pull to
+    ``max_strain``; ``done`` the steps run (``None`` once finished: a batch whose
+    members all fractured stops before ``steps``), ``strain`` the last recorded strain,
+    ``wall_s`` the wall time spent so far, and for a partial pull ``left_s`` the time
+    the remaining steps take at the rate so far (an upper bound: fractured members
+    leave the pull and the batch shrinks).
+    """
+    folder = Path(folder)
+    model = make_model(exp.rows, exp.cols)
+    steps = exp.stretch().max_steps(model, exp.pull_params(exp.P[0]))
+    out = {"state": "not started", "steps": steps, "done": 0, "strain": 0.0,
+           "max_strain": exp.max_strain, "wall_s": 0.0, "left_s": None}
+    if (folder / CONFIG).exists() and io.read_json(folder / CONFIG) != exp.to_dict():
+        return {**out, "state": "another experiment"}
+    if (folder / io.RESULT).exists():
+        res = io.read_json(folder / io.RESULT)
+        strain = max(v["strain_end"] for v in res["per_P"].values())
+        return {**out, "state": "finished", "done": None, "strain": strain,
+                "wall_s": float(res["wall_s"])}
+    if not (folder / CHECKPOINT).exists():
+        return out
+    with np.load(folder / CHECKPOINT) as data:  # two small arrays of the checkpoint
+        done, strain = int(data["done"]), float(np.max(data["rec_strain"], initial=0.0))
+    wall = float(io.read_json(folder / WALL)["wall_s"])
+    return {**out, "state": "partial", "done": done, "strain": strain, "wall_s": wall,
+            "left_s": wall / done * (steps - done) if done else None}
 
 
 def _mean_sem(x) -> tuple[float, float]:

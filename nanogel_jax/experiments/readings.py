@@ -27,6 +27,7 @@ and the checkpoints of unfinished pulls are committed):
 Usage::
 
     nanogel readings run validation [--only NAME]
+    nanogel readings status validation [--only NAME]
     nanogel readings report [--figures FOLDER]
 
 (``python -m nanogel_jax.experiments.readings`` is the same).
@@ -207,6 +208,33 @@ def decision_table(folder: Path) -> str:
     return "\n".join(rows)
 
 
+def status_table(pulls: dict, folder: Path) -> str:
+    """One line per pull of ``pulls`` (``{name: PairedPull}``) in ``folder``: its state,
+    steps and strain done, wall time so far and, for a partial pull, the time left at
+    its rate so far (:func:`~nanogel_jax.experiments.pull.pull_status`); a last line
+    counts the states."""
+    from .pull import STATES, pull_status
+
+    width = max(map(len, pulls), default=0)
+    lines, count = [], dict.fromkeys(STATES, 0)
+    for name, exp in pulls.items():
+        st = pull_status(exp, folder / name)
+        count[st["state"]] += 1
+        line = f"{name:{width}s}  {st['state']:11s}"
+        if st["state"] in ("finished", "partial"):
+            line += f"  strain {st['strain']:.3f} of {st['max_strain']:g}"
+        if st["done"]:
+            line += (f", steps {st['done']:.3g} of {st['steps']:.3g} "
+                     f"({100 * st['done'] / st['steps']:.0f}%)")
+        if st["state"] in ("finished", "partial"):
+            line += f", wall {st['wall_s'] / 60:.0f} min"
+        if st["left_s"] is not None:
+            line += f", at most {st['left_s'] / 60:.0f} min left at its rate so far"
+        lines.append(line)
+    lines.append(", ".join(f"{n} {s}" for s, n in count.items() if n) or "no pulls")
+    return "\n".join(lines)
+
+
 def _add_arguments(ap: argparse.ArgumentParser) -> None:
     sub = ap.add_subparsers(dest="action", required=True)
     r = sub.add_parser("run", help="run (or resume) a plan's pulls")
@@ -214,6 +242,12 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
     r.add_argument("--only", action="append", help="run only these names (repeatable)")
     r.add_argument("--out", default="docs/results/readings", help="folder of the pulls' folders")
     r.add_argument("--progress", action="store_true", help="a progress bar per pull")
+    t = sub.add_parser("status", help="where each of a plan's pulls stands: finished, "
+                       "partial (steps and strain done, wall so far, time left at its rate), "
+                       "not started")
+    t.add_argument("plan", choices=PLANS)
+    t.add_argument("--only", action="append", help="only these names (repeatable)")
+    t.add_argument("--out", default="docs/results/readings", help="folder of the pulls' folders")
     s = sub.add_parser("report", help="print the finished pulls, the validation table and "
                        "the decision table; draw each pull's figure")
     s.add_argument("--out", default="docs/results/readings", help="folder of the pulls' folders")
@@ -245,15 +279,18 @@ def _run(args) -> int:
     from .pull import pull_figure, run_pull
 
     out = Path(args.out)
-    if args.action == "run":
+    if args.action in ("run", "status"):
         todo = plans()[args.plan]
         unknown = set(args.only or ()) - set(todo)
         if unknown:
             raise ValueError(f"--only: unknown names {sorted(unknown)}; plan {args.plan!r} "
                              f"has {sorted(todo)}")
+        todo = {n: e for n, e in todo.items() if not args.only or n in args.only}
+    if args.action == "status":
+        print(status_table(todo, out))
+        return 0
+    if args.action == "run":
         for name, exp in todo.items():
-            if args.only and name not in args.only:
-                continue
             res = run_pull(exp, out / name, progress=args.progress)
             print(f"{name}: {res['integrator']}, wall {res['wall_s']:.0f} s, paired "
                   f"{res['paired']['mean']:+.4f} +- {res['paired']['sem']:.4f}", flush=True)

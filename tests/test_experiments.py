@@ -159,6 +159,29 @@ def test_stress_verdict_separates_integration_error_from_sampling_noise():
     assert stress_verdict(ref, ref, np.zeros(20, bool))[0] == "unresolved"  # no record
 
 
+def test_stress_bias_is_the_paired_mean_of_the_per_seed_offsets_below_yield():
+    """A constant offset is found exactly with no spread; noisy offsets give the mean of
+    the per-seed means over the records below yield and its paired standard error; the
+    records at and past yield do not count."""
+    from nanogel_jax.experiments.validation import stress_bias
+
+    rng = np.random.default_rng(1)
+    curve = np.linspace(0.0, 2.0, 20)  # peak 2
+    ref = np.tile(curve, (8, 1)) + rng.normal(0, 0.001, (8, 20))
+    peak = ref.mean(axis=0).max()
+    below = curve < 1.5
+    mean, sem = stress_bias(ref + 0.01, ref, below)
+    assert mean == pytest.approx(0.01 / peak, rel=1e-9) and sem == pytest.approx(0, abs=1e-12)
+    noise = rng.normal(0.002, 0.05, (8, 20))
+    fast = ref + noise
+    fast[:, ~below] += 1.0  # past yield: ignored
+    per_seed = noise[:, below].mean(axis=1) / peak
+    mean, sem = stress_bias(fast, ref, below)
+    assert mean == pytest.approx(per_seed.mean(), rel=1e-9)
+    assert sem == pytest.approx(per_seed.std(ddof=1) / np.sqrt(8), rel=1e-9)
+    assert np.isnan(stress_bias(ref, ref, np.zeros(20, bool))[0])  # no record below yield
+
+
 def test_the_validation_pools_the_seed_blocks_finished_under_both_settings(tmp_path):
     """A second block of seeds (here the committed 8x10 pulls at 3e-4 d/tau copied as
     the block of seeds 8-15) joins the comparison once both settings have finished it:
@@ -241,6 +264,9 @@ def test_the_validation_markdown_has_a_cell_per_column_and_the_seed_count(tmp_pa
         values = dict(zip(header, (c.strip() for c in line.split("|")), strict=True))
         assert values["paired seeds"] == str(row["n_paired"])
         assert values["fracture strain"] == row["fracture_strain"]
+        mean, sem = row["stress_bias_below_yield"]
+        assert (values["mean difference below yield / peak, paired"]
+                == f"{100 * mean:+.2f}% +- {100 * sem:.2f}%")
         assert (values["seeds at the default's record / within 0.025"]
                 == f"{row['same_record']} / {row['near']}")
         assert 0 <= row["same_record"] <= row["near"] <= row["n_paired"]

@@ -4,7 +4,9 @@ criteria and their verdicts, and the validation table of ``nanogel readings repo
 Criteria: the 95% interval of the relative difference of the mean fracture strain
 (paired by seed, at the common end strain) inside +-:data:`TOLERANCE`, and the mean
 stress below the yield strain within :data:`STRESS_TOLERANCE` of the peak stress
-(:func:`validation_table`). The pulls are those of the ``validation`` plan of
+(:func:`validation_table`; :func:`stress_verdict` tests the largest difference at any
+record, and the table gives beside it the paired offset of the whole curve below yield,
+:func:`stress_bias`). The pulls are those of the ``validation`` plan of
 :mod:`nanogel_jax.experiments.readings`, one folder per setting, speed and seed block.
 """
 
@@ -122,6 +124,23 @@ def stress_verdict(fast, ref, below) -> tuple[str, float, float]:
     return "unresolved", err, z
 
 
+def stress_bias(fast, ref, below) -> tuple[float, float]:
+    r"""The mean stress difference below yield, fast minus default, over the peak: per
+    seed the mean over the records ``below`` of :math:`(s_{fast} - s_{default})/\hat s`
+    (:math:`\hat s` the default's peak mean stress), then the mean over the seeds and its
+    standard error (paired). Where :func:`stress_verdict` tests the largest difference
+    of any record, this tests a systematic offset of the whole curve below yield, with
+    the power of every record. Returns ``(mean, standard error)``."""
+    peak = float(np.max(np.asarray(ref, float).mean(axis=0)))
+    d = (np.asarray(fast, float)[:, below] - np.asarray(ref, float)[:, below]) / peak
+    if d.size == 0:
+        return float("nan"), float("nan")
+    per_seed = d.mean(axis=1)
+    n = per_seed.size
+    sem = float(per_seed.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+    return float(per_seed.mean()), sem
+
+
 def _blocks(folder: Path, v: float, settings, sample: str = "8x10"
             ) -> list[list[tuple[dict, dict]]]:
     """The seed blocks of ``sample`` at speed ``v`` finished under every one of
@@ -195,6 +214,7 @@ def validation_table(folder: Path) -> list[dict]:
             # the strain of each record over the members still pulled there
             below = summarise(ra)["strain"] < y
             s_verdict, stress_err, stress_z = stress_verdict(ra["stress"], rb["stress"], below)
+            bias = stress_bias(ra["stress"], rb["stress"], below)
             f_verdict = fracture_verdict(ci)
             apart = np.abs(eps_f - eps_r)
             rows.append({"setting": _label(setting), "sample": sample, "V": v, "P": P,
@@ -210,6 +230,7 @@ def validation_table(folder: Path) -> list[dict]:
                          "relative_difference": rel, "ci95": ci, "fracture_strain": f_verdict,
                          "stress_error_below_yield": stress_err, "stress_error_z": stress_z,
                          "stress_below_yield": s_verdict,
+                         "stress_bias_below_yield": bias,
                          "passes": bool(f_verdict == s_verdict == "passes"),
                          "claim_3_to_strain": _finite_or_none(claim_end),
                          "claim_3_fast": claim[0],
@@ -267,9 +288,10 @@ def validation_markdown(folder: Path) -> str:
     rows = ["| fast setting (draws) | sample | V (d/tau) | P | paired seeds | eps_b fast / default "
             "(to strain) | seeds at the default's record / within 0.025 | relative "
             "difference, 95% interval | fracture strain | stress "
-            "below yield: largest difference / peak (standard errors) | stress | claim 3 "
-            "fast / default (to strain) | wall fast / default |",
-            "|---" * 13 + "|"]
+            "below yield: largest difference / peak (standard errors) | stress | mean "
+            "difference below yield / peak, paired | claim 3 fast / default (to strain) | "
+            "wall fast / default |",
+            "|---" * 14 + "|"]
     for r in validation_table(folder):
         rows.append(
             f"| {r['setting']} | {r['sample']} | {r['V']:g} | {r['P']:g} | {r['n_paired']} | "
@@ -281,6 +303,8 @@ def validation_markdown(folder: Path) -> str:
             f"[{100 * r['ci95'][0]:+.1f}%, {100 * r['ci95'][1]:+.1f}%] | "
             f"{r['fracture_strain']} | {100 * r['stress_error_below_yield']:.1f}% "
             f"({r['stress_error_z']:.1f}) | {r['stress_below_yield']} | "
+            f"{100 * r['stress_bias_below_yield'][0]:+.2f}% +- "
+            f"{100 * r['stress_bias_below_yield'][1]:.2f}% | "
             f"{r['claim_3_fast'][0]:+.3f} +- {r['claim_3_fast'][1]:.3f} / "
             f"{r['claim_3_default'][0]:+.3f} +- {r['claim_3_default'][1]:.3f} "
             f"({_to_strain(r['claim_3_to_strain'])}) | "

@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
-    command = "nanogel"
+    command, again = "nanogel", "rerun with --resume to continue"
     outer, io.OPENED = io.OPENED, []  # the folders this command opens (a nested one: its own)
     tee, returned = _Tee(sys.stdout), False
     try:
@@ -159,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
                 words = expand(words, _subcommands(parser))
             args = parser.parse_args(words)
             command = f"nanogel {args.command}"
+            if not hasattr(args, "resume"):  # resumes when rerun (nanogel readings run)
+                again = "rerun the same command to continue"
             code = int(args.func(args) or 0)
             interrupts.raise_pending()  # an interrupt Python swallowed on the way
         returned, status = True, f"exit {code}"
@@ -168,8 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         interrupts.clear()
         what = "terminated" if isinstance(exc, Terminated) else "interrupted"
-        print(f"{command}: {what}; finished parts are kept: rerun with --resume to continue",
-              file=sys.stderr)
+        print(f"{command}: {what}; finished parts are kept: {again}", file=sys.stderr)
         code = 143 if isinstance(exc, Terminated) else 130
         status = f"exit {code} ({what})"
     finally:

@@ -103,3 +103,22 @@ def test_an_interrupt_swallowed_by_a_gc_callback_still_stops_the_command(tmp_pat
 
     sys.unraisablehook(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
     assert len(reports) == 1
+
+
+def test_the_interrupt_line_says_how_to_continue(tmp_path, monkeypatch, capsys):
+    """A command with --resume is told to rerun with it; one that resumes by itself when
+    rerun (nanogel readings run) is told to rerun the same command."""
+    from nanogel_jax.cli import main
+    from nanogel_jax.experiments import readings
+    from nanogel_jax.scenes import stress_cli
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(readings, "status_table", interrupt)
+    assert main(["readings", "status", "validation", "--out", str(tmp_path)]) == 130
+    assert "interrupted; finished parts are kept: rerun the same command to continue" in (
+        capsys.readouterr().err)
+    monkeypatch.setattr(stress_cli, "_constant_stress", interrupt)
+    assert main(["weibull", "--out", str(tmp_path / "w")]) == 130
+    assert "rerun with --resume to continue" in capsys.readouterr().err

@@ -238,10 +238,10 @@ def initial_bonds(topology: Topology, seed: int) -> np.ndarray:
         order = np.lexsort((tie, np.round(length, 9)))
     else:
         order = np.argsort(tie)
-    free = np.full(topology.n_perimeter, topology.inter_valence)
+    free = [topology.inter_valence] * topology.n_perimeter
     chosen = []
-    for k in order:
-        i, j = pairs[k]
+    # the greedy pass is sequential: over Python ints, about 3x faster than numpy scalars
+    for k, (i, j) in zip(order.tolist(), pairs[order].tolist(), strict=True):
         if free[i] > 0 and free[j] > 0:
             free[i] -= 1
             free[j] -= 1

@@ -100,10 +100,16 @@ def batch_mesh(state: NetworkState) -> Mesh | None:
 
 def spread(state: NetworkState, params: Params) -> tuple[NetworkState, Params]:
     """A batch not yet laid over devices, laid over the most local devices that divide it
-    (``distributed.sharding_for``; each member's numbers are unchanged); anything else
-    as it is."""
-    if np.ndim(state.step) != 1 or batch_mesh(state) is not None:
+    (``distributed.sharding_for``; each member's numbers are unchanged), and the
+    parameters laid over the devices of the batch: a batch that comes back laid out
+    from one chunk meets its next chunk's parameters, fresh from the host, on the same
+    devices, so every chunk calls the one program compiled for the first. Anything
+    else as it is."""
+    if np.ndim(state.step) != 1:
         return state, params
+    mesh = batch_mesh(state)
+    if mesh is not None:
+        return state, shard_batch(params, NamedSharding(mesh, PartitionSpec(BATCH_MESH_AXIS)))
     sharding = sharding_for(int(np.shape(state.step)[0]))
     if sharding is None:
         return state, params

@@ -15,6 +15,10 @@ Usage: ``python benchmarks/designs.py DESIGN [--work DIR] [--out ...json]``
   sigma_b of every P from both with their intervals. The two settings prepare the same
   networks (same seeds, same digests, checked) but draw their kinetics at different
   steps, so the comparison is statistical.
+* ``constant-stress-fast-prepared``: the ``fast`` design with ``--prepare-with preset``,
+  its samples prepared with Euler dt = 0.02 too (500 steps, the same 10 tau), compared
+  with the ``constant-stress`` row in the same way; its networks differ from the
+  default's in their positions (no digest is shared), so only the statistics compare.
 * ``stretch``, ``stretch-fast``, ``stretch-faster``: ``nanogel stretch`` on 12x15 at
   V = 1e-3 d/tau (``--units intra``), P = 0.8 and 1.0 paired, 8 seeds, to strain 0.6,
   with the default integrator (RK4 dt = 0.01) and with ``--preset fast`` or ``faster``
@@ -84,6 +88,9 @@ DESIGNS = {
     "constant-stress": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8", "--horizon", "10000"]),
     **{f"constant-stress-{n}": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8",
                                              "--preset", n]) for n in FAST_PRESETS},
+    "constant-stress-fast-prepared": ("weibull", [*SAMPLE, *P_DESIGN, "--seeds", "8",
+                                                  "--preset", "fast", "--prepare-with",
+                                                  "preset"]),
     **{f"stretch{_preset(n)}{block}": ("stretch", [*STRETCH, *seed0, *_preset_options(n)])
        for n in ("default", *FAST_PRESETS) for block, seed0 in STRETCH_BLOCKS.items()},
     "stretch-keep-fractured": ("stretch", [*STRETCH, "--keep-fractured"]),
@@ -120,20 +127,23 @@ def _members(folder: Path) -> dict[str, np.ndarray]:
             for k in ("stopped", "stop_step", "digest")}
 
 
-def compare_constant_stress(fast: Path, default: Path) -> dict:
+def compare_constant_stress(fast: Path, default: Path, same_networks: bool = True) -> dict:
     """The fast constant-stress design against the default one (see the module
     docstring): per (P, stress) whether the fast p_b lies in the exact 95% binomial
-    interval of the default's, and sigma_b of every P from both."""
+    interval of the default's, and sigma_b of every P from both. ``same_networks``:
+    refuse two designs that did not prepare the same networks (``False`` for a design
+    prepared with its own integrator)."""
     from scipy.stats import binomtest
 
     a, b = (json.loads((f / "result.json").read_text()) for f in (fast, default))
     ma, mb = _members(fast), _members(default)
-    if not np.array_equal(ma["digest"], mb["digest"]):
+    same = int(np.sum(ma["digest"] == mb["digest"]))
+    if same_networks and same != ma["digest"].size:
         raise ValueError(f"{fast} and {default} did not prepare the same networks")
     both = ma["stopped"] & mb["stopped"]
     dt = (a["params"]["dt"], b["params"]["dt"])
     lag = ma["stop_step"][both] * dt[0] - mb["stop_step"][both] * dt[1]
-    members = {"n": int(ma["stopped"].size),
+    members = {"n": int(ma["stopped"].size), "same_network": same,
                "outcome_differs": int(np.sum(ma["stopped"] != mb["stopped"])),
                "fracture_time_tau": [float(np.mean(ma["stop_step"][both] * dt[0])),
                                      float(np.mean(mb["stop_step"][both] * dt[1]))],
@@ -229,8 +239,9 @@ def run(design: str, work: Path, resume: bool) -> dict:
         row["dt"] = result["params"]["dt"]
         if design != "constant-stress" and (work / "constant-stress"
                                             / "result.json").exists():
-            row["against_default"] = compare_constant_stress(folder,
-                                                             work / "constant-stress")
+            row["against_default"] = compare_constant_stress(
+                folder, work / "constant-stress",
+                same_networks=not design.endswith("-prepared"))
     else:
         row["fracture_strain"] = {P: e["fracture_strain"] for P, e in result["per_P"].items()}
     row["sample_steps_per_s"] = row["sample_steps"]["executed"] / wall
@@ -276,7 +287,8 @@ def main_(argv=None) -> int:
               f"{c['n_points']} points; broken {c['broken_fast']} fast, "
               f"{c['broken_default']} default")
         m = c["members"]
-        print(f"members: outcome differs in {m['outcome_differs']} of {m['n']}; fracture "
+        print(f"members: the same prepared network in {m['same_network']} of {m['n']}, "
+              f"outcome differs in {m['outcome_differs']} of {m['n']}; fracture "
               f"time fast minus default {m['fracture_time_difference_tau']['mean']:+.2f} "
               f"(sd {m['fracture_time_difference_tau']['sd']:.2f}) tau, checks every "
               f"{m['check_tau'][0]:g} / {m['check_tau'][1]:g} tau")

@@ -26,6 +26,9 @@ MANIFEST = "run.json"
 # value, and that only some commands have now (the pulling speed became the stretch
 # configuration's): a manifest holding one its command no longer has still resumes.
 RETIRED_OPTIONS = {"speed": 0.0}
+# Options added since run folders were first written, with the value every run before
+# them ran with: a manifest without one resumes under a command that gives it that value.
+ADDED_OPTIONS = {"prepare_with": "default"}
 RESULT = "result.json"
 LOG = "log.txt"  # every command run in the folder: its line, output, status, wall time
 
@@ -188,6 +191,9 @@ def open_run_folder(
             )
         old = read_manifest(path)
         old["options"] = current_options(old.get("options", {}), record["options"])
+        for k, v in ADDED_OPTIONS.items():
+            if k not in old["options"] and record["options"].get(k) == v:
+                old["options"][k] = v
         if old.get("command") != command:
             raise RunFolderError(
                 f"run folder {path} belongs to command {old.get('command')!r}, not {command!r}"

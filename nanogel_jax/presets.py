@@ -9,7 +9,10 @@ default's four steps, 16 times fewer force evaluations. A fast and a default pul
 one seed share their randomness (common random numbers) and differ by the integration
 alone until their trajectories part. Under every preset the sample is prepared
 (equilibrated, typed, notched) with the default, so a fast pull starts from the network
-a default pull of the same seed starts from and the two compare seed by seed.
+a default pull of the same seed starts from and the two compare seed by seed; with
+``prepare_with="preset"`` (``--prepare-with preset``) it is prepared with the preset
+itself over the same duration in tau (:func:`preparation`), which is cheaper and makes
+the fast and the default samples alike in distribution, not seed by seed.
 
 Where each preset is validated, against the default on paired seeds (fracture strain
 within 5% at a 95% interval, stress below yield within 2% of the peak, p_b(sigma) within
@@ -115,6 +118,54 @@ def with_preset(name: str, model, params):
     p = PRESETS[name]
     return (model.replace(integrator=p["integrator"], draw_substeps=p["draw_substeps"]),
             params.replace(dt=p["dt"]))
+
+
+PREPARE_WITH = ("default", "preset")
+"""Integrators of the preparation under a preset (:func:`preparation`)."""
+
+
+def equilibration_ratio(name: str) -> int:
+    """Default steps per step of the preset ``name`` (2 for ``fast``, 4 for ``faster``)."""
+    return round(PRESETS[name]["dt"] / PRESETS["default"]["dt"])
+
+
+def check_prepare_with(name: str, prepare_with: str, n_equilibrate: int | None) -> None:
+    """``ValueError`` for an unknown ``--prepare-with``, or for ``--prepare-with preset``
+    with an ``--n-equilibrate`` that is not a whole number of the preset's steps."""
+    if prepare_with not in PREPARE_WITH:
+        raise ValueError(f"--prepare-with must be one of {list(PREPARE_WITH)}, got "
+                         f"{prepare_with!r}")
+    ratio = equilibration_ratio(name)
+    if prepare_with == "preset" and n_equilibrate is not None and n_equilibrate % ratio:
+        raise ValueError(
+            f"--n-equilibrate counts steps of the default dt = {PRESETS['default']['dt']:g}; "
+            f"with --preset {name} --prepare-with preset it must be a multiple of {ratio} "
+            f"(whole steps of dt = {PRESETS[name]['dt']:g}), got {n_equilibrate}")
+
+
+def preparation(name: str, prepare_with: str, model, params, n_equilibrate: int):
+    r"""``(model, params, n_steps)`` of the preparation of a command under the preset
+    ``name``, whose loading runs ``model`` and ``params``; ``n_equilibrate`` counts
+    steps of the default :math:`\Delta t = 0.01\tau` (1000 for a sample of more than
+    50 units: 10 tau).
+
+    ``prepare_with="default"``: the default integrator and draws
+    (:func:`preparation_model`) for ``n_equilibrate`` steps of the default dt, under every
+    preset, so a preset's pull starts from the network a default pull of the same seed
+    starts from. ``"preset"``: the preset's own integrator, draws and dt over the same
+    duration, :math:`n_\mathrm{eq}\,\Delta t_\mathrm{default} / \Delta t_\mathrm{preset}`
+    steps (500 Euler steps of 0.02 for ``fast``); its kinetics draws the random numbers
+    of the default's steps it spans, so most bonds break as in the default's preparation,
+    but the positions, and so some events, differ: the two samples are alike in
+    distribution, not seed by seed (docs/reproduction.md, "Validation of the fast
+    setting")."""
+    check_prepare_with(name, prepare_with, n_equilibrate)
+    if name == "default":
+        return model, params, n_equilibrate
+    if prepare_with == "preset":
+        return model, params, n_equilibrate // equilibration_ratio(name)
+    return (preparation_model(model), params.replace(dt=PRESETS["default"]["dt"]),
+            n_equilibrate)
 
 
 def preparation_model(model):

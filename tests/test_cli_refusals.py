@@ -289,3 +289,14 @@ def test_a_manifest_with_a_retired_option_at_its_old_value_still_resumes(tmp_pat
     other = io.open_run_folder(tmp_path / "other", "creep", {"seeds": 2, "speed": 1e-3})
     with pytest.raises(io.RunFolderError, match="different options"):
         io.open_run_folder(other, "creep", {"seeds": 2}, resume=True)
+
+
+def test_a_manifest_written_before_an_added_option_resumes_at_its_old_value(tmp_path):
+    """A run folder written before ``--prepare-with`` existed ran as ``default`` does: it
+    resumes under that value and is refused under another."""
+    out = io.open_run_folder(tmp_path / "run", "weibull", {"seeds": 2})
+    assert io.open_run_folder(out, "weibull", {"seeds": 2, "prepare_with": "default"},
+                              resume=True) == out
+    with pytest.raises(io.RunFolderError, match=r"different options \(prepare_with\)"):
+        io.open_run_folder(out, "weibull", {"seeds": 2, "prepare_with": "preset"},
+                           resume=True)

@@ -40,10 +40,10 @@ def test_a_stretch_from_a_prepared_file_repeats_the_stretch_that_prepares(tmp_pa
     assert started["seeds"] == own["seeds"] == {"0.8": [0, 1]}
     assert started["per_P"] == own["per_P"]
     # the preparation stated in steps and in tau (50 steps x dt 0.01; 6 units: no notch)
-    assert own["preparation"] == {"n_equilibrate_steps": 50, "dt": 0.01,
+    assert own["preparation"] == {"n_equilibrate_steps": 50, "dt": 0.01, "integrator": "rk4",
                                   "duration_tau": 0.5, "notch": False}
     assert started["preparation"] == {**own["preparation"], "from_file": str(state_file)}
-    assert "preparation: 50 steps x dt 0.01 = 0.5 tau" in capsys.readouterr().out
+    assert "preparation: 50 rk4 steps x dt 0.01 = 0.5 tau" in capsys.readouterr().out
     manifest = io.read_manifest(tmp_path / "from")
     assert manifest["options"]["from_file"] == str(state_file)
     assert manifest["options"]["seeds"] == 2
@@ -87,13 +87,36 @@ def test_files_without_a_preparation_record_or_missing_are_refused(tmp_path, cap
 @pytest.mark.slow  # 25-50 s on 2 cores
 def test_the_preparation_is_stated_at_the_dt_it_ran_with(tmp_path):
     """A smaller --dt shortens the preparation in tau (the fast preset prepares at the
-    default dt); result.json says so."""
-    for extra, dt in ((["--dt", "0.005"], 0.005), (["--preset", "fast"], 0.01)):
-        out = tmp_path / extra[-1]
+    default dt, or with its own over the same 0.5 tau under --prepare-with preset);
+    result.json says so."""
+    for extra, steps, dt, integrator in (
+            (["--dt", "0.005"], 50, 0.005, "rk4"), (["--preset", "fast"], 50, 0.01, "rk4"),
+            (["--preset", "fast", "--prepare-with", "preset"], 25, 0.02, "euler")):
+        out = tmp_path / "-".join(extra)
         assert main(["stretch", *SAMPLE, *PULL, "--seeds", "1", *extra, "--out",
                      str(out)]) == 0
         prep = _result(out)["preparation"]
-        assert prep["dt"] == dt and prep["duration_tau"] == pytest.approx(50 * dt)
+        assert (prep["n_equilibrate_steps"], prep["dt"], prep["integrator"]) == (
+            steps, dt, integrator)
+        assert prep["duration_tau"] == pytest.approx(steps * dt)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--preset", "fast", "--prepare-with", "preset", "--n-equilibrate", "51"],
+     ["--n-equilibrate", "must be a multiple of 2", "dt = 0.02", "got 51"]),
+    (["--preset", "faster", "--prepare-with", "preset", "--n-equilibrate", "50"],
+     ["must be a multiple of 4", "got 50"]),
+    (["--preset", "fast", "--prepare-with", "preset", "--from", "prepared.npz"],
+     ["--prepare-with preset and --from", "the file's"]),
+])
+def test_a_preparation_with_the_preset_that_cannot_run_is_refused(tmp_path, capsys,
+                                                                    monkeypatch, argv, words):
+    monkeypatch.chdir(tmp_path)
+    assert main(["weibull", "--rows", "2", "--cols", "3", "--P", "0.8", "--stress", "0.1",
+                 "--no-progress", *argv, "--out", "run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(w in err[0] for w in words), err
+    assert not (tmp_path / "run").exists()
 
 
 def test_prepare_refuses_to_replace_a_file_unless_told(tmp_path, capsys):
@@ -125,3 +148,34 @@ def test_identically_prepared_realisations_are_found_and_reported(tmp_path, caps
     assert main(["stretch", *SAMPLE, *PULL, "--P", "0.8", "--seeds", "2",
                  "--out", str(tmp_path / "other")]) == 0
     assert "not_independent" not in _result(tmp_path / "other")
+
+
+def test_a_preparation_with_the_fast_preset_breaks_the_bonds_the_default_breaks():
+    """``--prepare-with preset`` under ``--preset fast`` equilibrates with Euler at dt =
+    0.02 for half the steps (the same tau), its kinetics firing with the draws of the
+    default's two steps it spans: on a sample where the equilibration breaks bonds, every
+    seed keeps the same bonds as the default's RK4 preparation, at positions that differ
+    by Euler's error (nonzero, small against the bond length Delta = 1)."""
+    import types
+
+    from nanogel_jax.presets import with_preset
+    from nanogel_jax.scenes.samples import prepared_batch
+    from nanogel_jax.state import bond_counts
+
+    model, params = with_preset("fast", ng.make_model(5, 10, loading="stress"),
+                                ng.Params(P=0.8, stress=0.0))
+    seeds = list(range(8))
+    initial = ng.stack_states([ng.init_state(model, s) for s in seeds])
+    prepared = {}
+    for prepare_with in ("default", "preset"):
+        args = types.SimpleNamespace(preset="fast", prepare_with=prepare_with,
+                                     n_equilibrate=200, notch="auto")
+        prepared[prepare_with] = prepared_batch(model, params, seeds, args)
+    rk4, euler = prepared["default"], prepared["preset"]
+    broke = (np.asarray(bond_counts(initial.bonds)["total"])
+             - np.asarray(bond_counts(rk4.bonds)["total"]))
+    assert np.all(broke > 0), broke  # the equilibration broke bonds in every seed
+    for name in ("i", "j", "occupied", "labile", "weight"):
+        np.testing.assert_array_equal(getattr(euler.bonds, name), getattr(rk4.bonds, name))
+    dx = np.abs(np.asarray(euler.positions) - np.asarray(rk4.positions)).max()
+    assert 0 < dx < 1e-2, dx

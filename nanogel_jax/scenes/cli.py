@@ -252,13 +252,21 @@ def config_field(config: type, name: str) -> dataclasses.Field:
 
 
 def _preset_option(g, phase: str) -> None:
-    from ..presets import PRESETS, VALIDATION, describe
+    from ..presets import PREPARE_WITH, PRESETS, VALIDATION, describe
 
     g.add_argument("--preset", choices=list(PRESETS), default="default",
                    help=f"integrator of the {phase}: "
                    + "; ".join(describe(n) for n in PRESETS)
-                   + "; every preset prepares the sample with the default. Validation: "
+                   + "; every preset prepares the sample with the default (see "
+                   "--prepare-with). Validation: "
                    + " ".join(f"{v}." for v in VALIDATION.values()).replace("%", "%%"))
+    g.add_argument("--prepare-with", choices=PREPARE_WITH, default="default",
+                   help="integrator of the preparation under --preset fast or faster: "
+                   "default = RK4, dt = 0.01, so the pull starts from the network a "
+                   "default pull of the same seed starts from; preset = the preset's own "
+                   "integrator and dt over the same duration in tau (500 Euler steps for "
+                   "fast), cheaper, the samples alike in distribution but not seed by seed "
+                   "(its validation is in --preset's)")
 
 
 def register(sub) -> None:

@@ -121,9 +121,18 @@ class Samples:
     def __init__(self, args, model, Ps):
         self.args, self.file_state, self.record = args, None, None
         path = getattr(args, "from_file", None)
+        prepare_with = getattr(args, "prepare_with", "default")
         if path is None:
             self.offsets = check_seeds(args)
+            from ..presets import check_prepare_with
+
+            check_prepare_with(getattr(args, "preset", "default"), prepare_with,
+                               args.n_equilibrate)
             return
+        if prepare_with != "default":
+            raise ValueError(f"--prepare-with {prepare_with} and --from {path}: the "
+                             "realisations are the file's, prepared by nanogel prepare; "
+                             "leave --prepare-with out")
         from ..checkpoint import load_state, read_header
 
         try:
@@ -159,18 +168,24 @@ class Samples:
         equilibration in steps and in tau (steps x the preparation's dt: a smaller
         ``--dt`` with the default preset shortens it in tau unless ``--n-equilibrate``
         is raised with it), the notch, and the state file where one was given."""
-        from ..presets import PRESETS
+        from ..presets import PRESETS, equilibration_ratio
         from .prepare import default_equilibration_steps, default_notch
 
         options = vars(self.args) if self.record is None else self.record["options"]
+        preset = options.get("preset", "default")
         dt = options.get("dt")
-        if dt is None or options.get("preset", "default") != "default":
-            dt = PRESETS["default"]["dt"]  # every preset prepares with the default
+        integrator = options.get("integrator", PRESETS["default"]["integrator"])
         steps = options["n_equilibrate"]
         steps = default_equilibration_steps(model) if steps is None else steps
+        if preset != "default" and options.get("prepare_with", "default") == "preset":
+            dt, integrator = PRESETS[preset]["dt"], PRESETS[preset]["integrator"]
+            steps //= equilibration_ratio(preset)
+        elif dt is None or preset != "default":
+            # every preset prepares with the default
+            dt, integrator = PRESETS["default"]["dt"], PRESETS["default"]["integrator"]
         notch = NOTCH[options["notch"]]
         notch = default_notch(model) if notch is None else notch
-        out = {"n_equilibrate_steps": int(steps), "dt": float(dt),
+        out = {"n_equilibrate_steps": int(steps), "dt": float(dt), "integrator": integrator,
                "duration_tau": float(steps * dt), "notch": notch}
         if self.record is not None:
             out["from_file"] = self.args.from_file
@@ -179,7 +194,8 @@ class Samples:
     def describe(self, model) -> str:
         """One line: the :meth:`preparation`."""
         p = self.preparation(model)
-        return (f"preparation: {p['n_equilibrate_steps']} steps x dt {p['dt']:g} = "
+        return (f"preparation: {p['n_equilibrate_steps']} {p['integrator']} steps x dt "
+                f"{p['dt']:g} = "
                 f"{p['duration_tau']:g} tau unloaded, notch {'on' if p['notch'] else 'off'}"
                 + (f", from {p['from_file']}" if "from_file" in p else ""))
 
@@ -214,19 +230,21 @@ def _check_fits(path, prepared: dict, wanted: dict) -> None:
 def prepared_batch(model, params, seeds, args):
     """Independent realisations ``seeds`` prepared with ``params`` (P may be per member)."""
     from ..model import init_state
-    from ..presets import PRESETS, preparation_model
+    from ..presets import preparation
     from ..state import stack_states
-    from .prepare import prepare
+    from .prepare import default_equilibration_steps, prepare
 
     state = stack_states([init_state(model, s) for s in seeds])
-    if getattr(args, "preset", "default") != "default":
-        # every preset prepares with the default integrator (nanogel_jax/presets.py)
-        model = preparation_model(model)
-        params = params.replace(dt=PRESETS["default"]["dt"])
+    n_eq = default_equilibration_steps(model) if args.n_equilibrate is None \
+        else args.n_equilibrate
+    # under a preset, the default integrator unless --prepare-with preset
+    # (nanogel_jax/presets.py)
+    model, params, n_eq = preparation(getattr(args, "preset", "default"),
+                                      getattr(args, "prepare_with", "default"), model,
+                                      params, n_eq)
     # prepare() equilibrates on the model's own cached unloaded twin: one compile for
     # every point of a sweep
-    return prepare(model, state, params, n_equilibrate=args.n_equilibrate,
-                   notch=notch_option(args))
+    return prepare(model, state, params, n_equilibrate=n_eq, notch=notch_option(args))
 
 
 # --- nanogel prepare ---------------------------------------------------------------------

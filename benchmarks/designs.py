@@ -37,6 +37,15 @@ Each design runs in its own run folder under ``--work`` (default
 Its row is written into ``benchmarks/results/designs.json`` (other rows kept), with
 the machine, the load average and the numbers the design produced. Nothing here is
 asserted.
+
+The design compiles every program it runs, as a first command on a machine does (the
+command line in-process, without the persistent compilation cache of the ``nanogel``
+console script). ``--warm`` also measures a later command: it runs the design with
+a persistent compilation cache in a fresh temporary folder (the row's ``wall_s``: the
+first command, which writes the cache), then, the in-process caches cleared, again in
+the same folder (``wall_warm_s``: a command that reads its programs back, still tracing
+them, as the console script's second command of the same design does); its row is
+``DESIGN-warm``.
 """
 
 from __future__ import annotations
@@ -208,7 +217,7 @@ def pooled_stretch(rows: dict) -> dict:
     return out
 
 
-def run(design: str, work: Path, resume: bool) -> dict:
+def run(design: str, work: Path, resume: bool, warm: bool = False) -> dict:
     command, argv = DESIGNS[design]
     folder = work / design
     wall_file = folder / "wall.json"
@@ -218,6 +227,17 @@ def run(design: str, work: Path, resume: bool) -> dict:
     status = main([command, *argv, "--out", str(folder), *(["--resume"] if resume else
                                                             ["--overwrite"])])
     session = time.perf_counter() - t0
+    warm_s = None
+    if warm and not status:
+        import jax
+
+        from nanogel_jax import cache
+
+        cache.clear()  # the next command starts as a new process does
+        jax.clear_caches()
+        t1 = time.perf_counter()
+        status = main([command, *argv, "--out", str(folder), "--overwrite"])
+        warm_s = time.perf_counter() - t1
     wall = before + session
     # the load of the longest session (a resumed, finished design adds seconds only)
     load = list(os.getloadavg())
@@ -231,6 +251,8 @@ def run(design: str, work: Path, resume: bool) -> dict:
     row = {"design": design, "command": " ".join(["nanogel", command, *argv]),
            "wall_s": wall, "wall_min": wall / 60, "load_average": load,
            "sample_steps": _sample_steps(command, folder, result)}
+    if warm_s is not None:
+        row["wall_warm_s"], row["wall_warm_min"] = warm_s, warm_s / 60
     if command == "weibull":
         row["p_break"] = {P: e["p_break"] for P, e in result["per_P"].items()}
         row["sigma"] = result["sigma"]
@@ -254,8 +276,20 @@ def main_(argv=None) -> int:
     ap.add_argument("--work", default=str(Path(__file__).parent / "runs"))
     ap.add_argument("--resume", action="store_true", help="continue an interrupted design")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "designs.json"))
+    ap.add_argument("--warm", action="store_true",
+                    help="run the design twice over a fresh persistent compilation cache "
+                    "and time the second too (see the module docstring)")
     args = ap.parse_args(argv)
-    row = run(args.design, Path(args.work), args.resume)
+    if args.warm:
+        if args.resume:
+            ap.error("--warm runs the design afresh twice; it excludes --resume")
+        import tempfile
+
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp(prefix="designs-xla-"))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    row = run(args.design, Path(args.work), args.resume, args.warm)
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {"rows": {}}
     stretch = stretch_design(args.design)
@@ -264,15 +298,18 @@ def main_(argv=None) -> int:
         row["against_default"] = compare_stretch(row, data["rows"][f"stretch{stretch[1]}"])
     row["machine"] = machine()  # per row: rows of one file may come from different hosts
     data["machine"] = row["machine"]  # the host of the last row written
-    data["rows"][args.design] = row
+    # a --warm row apart: its wall_s is the run that wrote the cache
+    data["rows"][args.design + ("-warm" if args.warm else "")] = row
     if stretch is not None:
         data["stretch_validation"] = pooled_stretch(data["rows"])
     out.write_text(json.dumps(data, indent=2))
-    print("| design | wall (min) | executed sample-steps | sample-steps/s | load |")
-    print("|---|---|---|---|---|")
-    for r in data["rows"].values():
-        print(f"| {r['design']} | {r['wall_min']:.1f} | {r['sample_steps']['executed']:.3g} | "
-              f"{r['sample_steps_per_s']:.0f} | {r['load_average'][0]:.1f} |")
+    print("| design | wall (min) | warm (min) | executed sample-steps | sample-steps/s | load |")
+    print("|---|---|---|---|---|---|")
+    for name, r in data["rows"].items():
+        warm = f"{r['wall_warm_min']:.1f}" if "wall_warm_min" in r else "-"
+        print(f"| {name} | {r['wall_min']:.1f} | {warm} | "
+              f"{r['sample_steps']['executed']:.3g} | {r['sample_steps_per_s']:.0f} | "
+              f"{r['load_average'][0]:.1f} |")
     c = row.get("against_default")
     if c and stretch_preset:
         pooled = data["stretch_validation"][stretch[0]]

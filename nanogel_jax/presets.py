@@ -57,7 +57,10 @@ VALIDATION = {
         "whose rounding drifted, the healing stress was 2.3% off; the other figures of "
         "this validation ran with plain float32 sums; at constant stress on 12x15 (6 P x 10 "
         "stresses x 8 seeds, 100 tau) the same outcome for all 480 realisations, so "
-        "every p_b equal, fracture times within -0.04 +- 0.31 tau (docs/reproduction.md, "
+        "every p_b equal, fracture times within -0.04 +- 0.31 tau, and, the samples "
+        "prepared with the preset itself (--prepare-with preset: 500 Euler steps of 0.02, "
+        "validated at constant stress only), again the same 480 outcomes, fracture times "
+        "-0.01 +- 0.16 tau from RK4's (docs/reproduction.md, "
         "'Validation of the fast setting')"),
     "faster": (
         "faster preset (Euler dt = 0.04, float32, kinetic events fired with the draws of "

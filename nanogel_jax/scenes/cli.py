@@ -63,14 +63,16 @@ def check_params(params, **sweeps):
 def units_record(args, params) -> dict:
     """The reading of ``--units`` for ``result.json``: name, labels, factors to the model;
     and the integrator preset of a pull where it is not the default (with
-    ``draw_substeps`` where it is not the preset's, whose validation then does not apply)."""
+    ``draw_substeps`` where it is not the preset's, whose validation then does not apply)
+    and its preparation (``--prepare-with``)."""
     from ..presets import PRESETS, VALIDATION
 
     record = {"units": args.units, "unit_labels": units.labels(args.units),
               "unit_factors_to_model": units.factors(args.units, params)}
     name = getattr(args, "preset", "default")
     if name != "default":
-        record["preset"] = {"name": name, "validation": VALIDATION[name]}
+        record["preset"] = {"name": name, "validation": VALIDATION[name],
+                            "prepare_with": getattr(args, "prepare_with", "default")}
         if getattr(args, "draw_substeps", None) not in (None, PRESETS[name]["draw_substeps"]):
             record["preset"]["draw_substeps"] = args.draw_substeps  # not the validated draws
     return record

@@ -11,8 +11,8 @@ alone until their trajectories part. Under every preset the sample is prepared
 (equilibrated, typed, notched) with the default, so a fast pull starts from the network
 a default pull of the same seed starts from and the two compare seed by seed; with
 ``prepare_with="preset"`` (``--prepare-with preset``) it is prepared with the preset
-itself over the same duration in tau (:func:`preparation`), which is cheaper and makes
-the fast and the default samples alike in distribution, not seed by seed.
+itself over the same duration in tau (:func:`preparation`), which is cheaper: its
+samples keep the default preparation's bonds, their positions apart by Euler's error.
 
 Where each preset is validated, against the default on paired seeds (fracture strain
 within 5% at a 95% interval, stress below yield within 2% of the peak, p_b(sigma) within
@@ -158,10 +158,10 @@ def preparation(name: str, prepare_with: str, model, params, n_equilibrate: int)
     starts from. ``"preset"``: the preset's own integrator, draws and dt over the same
     duration, :math:`n_\mathrm{eq}\,\Delta t_\mathrm{default} / \Delta t_\mathrm{preset}`
     steps (500 Euler steps of 0.02 for ``fast``); its kinetics draws the random numbers
-    of the default's steps it spans, so most bonds break as in the default's preparation,
-    but the positions, and so some events, differ: the two samples are alike in
-    distribution, not seed by seed (docs/reproduction.md, "Validation of the fast
-    setting")."""
+    of the default's steps it spans, so the bonds break as in the default's preparation
+    (every bond table equal on the seeds tested), while the positions differ by Euler's
+    error: the two samples are not bit-identical, and an event near its threshold may
+    fall otherwise (docs/reproduction.md, "Validation of the fast setting")."""
     check_prepare_with(name, prepare_with, n_equilibrate)
     if name == "default":
         return model, params, n_equilibrate

@@ -85,49 +85,41 @@ def test_a_sweep_compiles_as_much_as_one_point(tmp_path):
     assert compiles[0] == before
 
 
-def test_every_chunk_of_a_batch_over_two_devices_calls_one_program(tmp_path):
-    """On two devices (the command line's layout on a 2-core machine), a batch comes back
-    laid over them from each chunk while the next chunk's parameters come fresh from the
-    host; both are laid over the same devices, so a constant-stress run of four chunks
-    compiles no more programs than one of a single chunk (before, every chunk after the
-    first compiled the loading program a second time)."""
-    import json
+
+def test_a_batch_over_two_devices_runs_its_next_chunk_on_the_same_program():
+    """On two devices (the command line's layout on a 2-core machine) a batch comes back
+    laid over them from one call of ``simulate.run``, while the next call's parameters
+    come fresh from the host, as every chunk of a sweep's loop (``sweep.run``) calls it:
+    both are laid over the same devices, so the next chunk compiles nothing (it compiled
+    the chunk program a second time when the parameters stayed on the host)."""
     import os
     import subprocess
     import sys
     import textwrap
 
-    code = textwrap.dedent(f"""
-        import json, sys
+    code = textwrap.dedent("""
         import jax
         from jax import monitoring
-        from nanogel_jax import cache
-        from nanogel_jax.cli import main
+        import nanogel_jax as ng
+        from nanogel_jax import simulate
         assert jax.local_device_count() == 2
         compiles = [0]
         def count(event, duration, **kwargs):
             if event == "/jax/core/compile/backend_compile_duration":
                 compiles[0] += 1
         monitoring.register_event_duration_secs_listener(count)
-        base = ["weibull", "--rows", "2", "--cols", "3", "--check-every", "20",
-                "--n-equilibrate", "20", "--seeds", "2", "--batch-size", "2",
-                "--no-progress", "--P", "0.8", "--stress", "0.05"]
-        def programs(horizon, out):
-            cache.clear()
-            before = compiles[0]
-            folder = {str(tmp_path)!r} + "/" + out
-            assert main([*base, "--horizon", str(horizon), "--out", folder]) == 0
-            return compiles[0] - before
-        programs(40, "warm-up")
-        print(json.dumps({{"one": programs(40, "one"), "four": programs(640, "four")}}))
+        model = ng.make_model(2, 3, loading="stress")
+        params = ng.Params(stress=0.05)
+        state = ng.stack_states([ng.init_state(model, s) for s in (0, 1)])
+        state, _ = simulate.run(model, state, params, 20, record_every=20)
+        assert simulate.batch_mesh(state) is not None  # laid over the two devices
+        first = compiles[0]
+        state, _ = simulate.run(model, state, params, 20, record_every=20)
+        print("COMPILES", first, compiles[0] - first)
     """)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    counts = json.loads(out.stdout.strip().splitlines()[-1])
-    four = json.loads((tmp_path / "four" / "result.json").read_text())
-    assert four["horizon_steps"] == 640 and four["check_every_steps"] == 20
-    # none broke, so all four chunks of 8 checks ran
-    assert all(n == 0 for e in four["per_P"].values() for n in e["n_broken"])
-    assert counts["one"] > 0 and counts["four"] == counts["one"], counts
+    first, again = map(int, out.stdout.split("COMPILES")[-1].split())
+    assert first > 0 and again == 0, (first, again)

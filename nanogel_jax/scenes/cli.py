@@ -267,8 +267,8 @@ def _preset_option(g, phase: str) -> None:
                    "default = RK4, dt = 0.01, so the pull starts from the network a "
                    "default pull of the same seed starts from; preset = the preset's own "
                    "integrator and dt over the same duration in tau (500 Euler steps for "
-                   "fast), cheaper, the samples alike in distribution but not seed by seed "
-                   "(its validation is in --preset's)")
+                   "fast), cheaper, the prepared bonds those of the default, the "
+                   "positions apart by Euler's error (its validation is in --preset's)")
 
 
 def register(sub) -> None:

@@ -115,7 +115,7 @@ def check_preset(name: str, integrator: str, dt) -> dict:
 def with_preset(name: str, model, params):
     """``(model, params)`` under the preset ``name``: its integrator and draws on the
     model, its dt on the parameters (``ng.with_preset("fast", model, params)``; prepare
-    with :func:`preparation_model` and the default dt, as the scenes do)."""
+    with what :func:`preparation` gives, as the scenes do)."""
     if name not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
     p = PRESETS[name]

@@ -146,6 +146,17 @@ def check_prepare_with(name: str, prepare_with: str, n_equilibrate: int | None) 
             f"(whole steps of dt = {PRESETS[name]['dt']:g}), got {n_equilibrate}")
 
 
+def prepared_by(name: str, prepare_with: str) -> tuple[str, float, int] | None:
+    """``(integrator, dt, default steps per step)`` of the preparation under the preset
+    ``name`` (:func:`preparation`); ``None`` under the default preset, whose preparation
+    runs the command's own integrator and dt."""
+    if name == "default":
+        return None
+    if prepare_with == "preset":
+        return PRESETS[name]["integrator"], PRESETS[name]["dt"], equilibration_ratio(name)
+    return PRESETS["default"]["integrator"], PRESETS["default"]["dt"], 1
+
+
 def preparation(name: str, prepare_with: str, model, params, n_equilibrate: int):
     r"""``(model, params, n_steps)`` of the preparation of a command under the preset
     ``name``, whose loading runs ``model`` and ``params``; ``n_equilibrate`` counts
@@ -163,12 +174,13 @@ def preparation(name: str, prepare_with: str, model, params, n_equilibrate: int)
     error: the two samples are not bit-identical, and an event near its threshold may
     fall otherwise (docs/reproduction.md, "Validation of the fast setting")."""
     check_prepare_with(name, prepare_with, n_equilibrate)
-    if name == "default":
+    by = prepared_by(name, prepare_with)
+    if by is None:
         return model, params, n_equilibrate
-    if prepare_with == "preset":
-        return model, params, n_equilibrate // equilibration_ratio(name)
-    return (preparation_model(model), params.replace(dt=PRESETS["default"]["dt"]),
-            n_equilibrate)
+    _, dt, ratio = by
+    if prepare_with == "preset":  # the loading's own model and dt
+        return model, params, n_equilibrate // ratio
+    return preparation_model(model), params.replace(dt=dt), n_equilibrate
 
 
 def preparation_model(model):

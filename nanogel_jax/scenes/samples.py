@@ -168,21 +168,20 @@ class Samples:
         equilibration in steps and in tau (steps x the preparation's dt: a smaller
         ``--dt`` with the default preset shortens it in tau unless ``--n-equilibrate``
         is raised with it), the notch, and the state file where one was given."""
-        from ..presets import PRESETS, equilibration_ratio
+        from ..presets import PRESETS, prepared_by
         from .prepare import default_equilibration_steps, default_notch
 
         options = vars(self.args) if self.record is None else self.record["options"]
-        preset = options.get("preset", "default")
-        dt = options.get("dt")
-        integrator = options.get("integrator", PRESETS["default"]["integrator"])
         steps = options["n_equilibrate"]
         steps = default_equilibration_steps(model) if steps is None else steps
-        if preset != "default" and options.get("prepare_with", "default") == "preset":
-            dt, integrator = PRESETS[preset]["dt"], PRESETS[preset]["integrator"]
-            steps //= equilibration_ratio(preset)
-        elif dt is None or preset != "default":
-            # every preset prepares with the default
-            dt, integrator = PRESETS["default"]["dt"], PRESETS["default"]["integrator"]
+        by = prepared_by(options.get("preset", "default"),
+                         options.get("prepare_with", "default"))
+        if by is None:  # the default preset: the command's own integrator and dt
+            integrator = options.get("integrator", PRESETS["default"]["integrator"])
+            dt = options.get("dt") or PRESETS["default"]["dt"]
+        else:
+            integrator, dt, ratio = by
+            steps //= ratio
         notch = NOTCH[options["notch"]]
         notch = default_notch(model) if notch is None else notch
         out = {"n_equilibrate_steps": int(steps), "dt": float(dt), "integrator": integrator,

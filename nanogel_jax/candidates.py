@@ -43,6 +43,9 @@ from .state import (
 
 # A perimeter node is assumed within UNIT_RADIUS of its centre when finding unit pairs.
 UNIT_RADIUS = 1.25
+# The unit neighbour list holds the unit pairs within unit_cutoff + UNIT_SKIN and is
+# rebuilt only once a unit centre has moved more than UNIT_SKIN/2 since its last build.
+UNIT_SKIN = 1.0
 
 
 def unit_cutoff(r_cut: float, skin: float) -> float:
@@ -51,13 +54,23 @@ def unit_cutoff(r_cut: float, skin: float) -> float:
 
 
 def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
-    """jax-md dense neighbour list over unit centres (free space, no cell list)."""
+    r"""jax-md dense neighbour list over unit centres (free space, no cell list), with
+    its own Verlet skin: it lists the unit pairs closer than
+    :func:`unit_cutoff` :math:`+ s_u` (:data:`UNIT_SKIN`, :math:`s_u = \Delta`) and
+    its ``update`` rebuilds it only once a centre has moved more than :math:`s_u/2`
+    since the last build, so between builds it still holds every pair within
+    :func:`unit_cutoff` (with others, whose node pairs are out of range). The
+    rebuild, all :math:`N_u^2` centre distances, costs most of a refresh on the CPU
+    (about 1.2 ms of 1.7 on 12x15): the candidate refresh, due once a node has moved
+    skin/2 = 0.1, mostly skips it. The pairs a refresh inserts, and their order, are
+    those of a list rebuilt every time (the node pairs of the listed unit pairs are
+    taken in unit order, and the extra unit pairs contribute none)."""
     displacement, _ = space.free()
     return partition.neighbor_list(
         displacement,
         box=1.0,  # unused without a cell list
         r_cutoff=unit_cutoff(r_cut, skin),
-        dr_threshold=0.0,
+        dr_threshold=UNIT_SKIN,
         capacity_multiplier=1.5,
         disable_cell_list=True,
         format=partition.Dense,
@@ -162,7 +175,6 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     """
     n_units = positions.shape[0]
     C = bonds.capacity
-    px, py = potentials.perimeter_components(positions)
     with _int32_index_scatter():
         neighbours = neighbours.update(positions[:, 0, :])
     err = jnp.where(neighbours.did_buffer_overflow, NEIGHBOUR_OVERFLOW, 0)
@@ -170,7 +182,8 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     _, _, r_slot = potentials.slot_components(positions, bonds)
     keep = bonds.occupied & (bonds.bonded | (bonds.weight > 0) | (r_slot < r_keep))
 
-    # Unit pairs (u, v > u) of the neighbour list, compacted; then their 36 node pairs.
+    # Unit pairs (u, v > u) of the neighbour list, compacted; then their 36 node pairs,
+    # pair k = 36 p + 6 a + b joining node a of unit pu[p] to node b of unit pv[p].
     S = neighbours.idx.shape[1]
     u = jnp.broadcast_to(jnp.arange(n_units)[:, None], (n_units, S))
     v = neighbours.idx
@@ -180,18 +193,20 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     sel = jnp.nonzero(pair_ok.reshape(-1), size=n_pairs, fill_value=0)[0]
     sel_ok = jnp.arange(n_pairs) < jnp.sum(pair_ok)
     pu, pv = u.reshape(-1)[sel], v.reshape(-1)[sel]
-    a = jnp.arange(N_PERIM, dtype=jnp.int32)
-    ci = (N_PERIM * pu[:, None, None] + a[None, :, None] + 0 * a[None, None, :]).reshape(-1)
-    cj = (N_PERIM * pv[:, None, None] + 0 * a[None, :, None] + a[None, None, :]).reshape(-1)
-    ci, cj = ci.astype(jnp.int32), cj.astype(jnp.int32)
-    dx = potentials.take(px, cj) - potentials.take(px, ci)
-    dy = potentials.take(py, cj) - potentials.take(py, ci)
+    # the two units' perimeters as rows (one gather of 12 numbers per unit pair, not
+    # four of one number per node pair): the same differences, so the same pairs
+    perim = positions[:, 1:, :]
+    at_u, at_v = perim[pu], perim[pv]  # (n_pairs, 6, 2)
+    dx = (at_v[:, None, :, 0] - at_u[:, :, None, 0]).reshape(-1)
+    dy = (at_v[:, None, :, 1] - at_u[:, :, None, 1]).reshape(-1)
     in_range = jnp.repeat(sel_ok, N_PERIM * N_PERIM) & (dx * dx + dy * dy < r_keep * r_keep)
     # Every pair in range must end up in the table, so at most C of them: compact first.
     err |= jnp.where(jnp.sum(in_range) > C, SLOT_OVERFLOW, 0)
     hit = jnp.nonzero(in_range, size=C, fill_value=0)[0]
     hit_ok = jnp.arange(C) < jnp.sum(in_range)
-    ci, cj = ci[hit], cj[hit]
+    p, ab = hit // (N_PERIM * N_PERIM), hit % (N_PERIM * N_PERIM)
+    ci = (N_PERIM * pu[p] + ab // N_PERIM).astype(jnp.int32)
+    cj = (N_PERIM * pv[p] + ab % N_PERIM).astype(jnp.int32)
 
     # Already in the table? Compare with the kept partners in i's incident list.
     # all M entries at once: one 2-D gather, not M unrolled ones (fewer kernels to compile)
@@ -347,6 +362,7 @@ def remove_unit_pair(bonds: BondTable, unit_a, unit_b) -> BondTable:
 
 __all__ = [
     "UNIT_RADIUS",
+    "UNIT_SKIN",
     "unit_cutoff",
     "unit_neighbor_fn",
     "table_from_pairs",

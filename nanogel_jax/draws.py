@@ -80,15 +80,23 @@ def uniform(key, step, n: int, dtype, impl: str = "hash"):
 def substep_uniform(key, step, n: int, dtype, impl: str = "hash", substeps: int = 1):
     r"""The uniforms of a step spanning the ``substeps`` fine steps
     ``substeps * step .. substeps * step + substeps - 1``: :math:`v = 1 - (1 - \min_j
-    u_j)^k`, computed as ``-expm1(k log1p(-min u))`` (exact near 0 in float32). One
-    substep is :func:`uniform` itself."""
+    u_j)^k`. For :math:`k = 2^j` (the presets' 2 and 4) by :math:`j` doublings
+    :math:`v \to v(2 - v)` (:math:`1 - (1 - v)^2`, no cancellation: relative error of
+    a few ulp, exact near 0 in float32), three times cheaper than the general
+    ``-expm1(k log1p(-min u))`` the other k use. One substep is :func:`uniform`
+    itself."""
     if substeps == 1:
         return uniform(key, step, n, dtype, impl)
     first = jnp.asarray(step) * substeps
     m = uniform(key, first, n, dtype, impl)
     for j in range(1, substeps):
         m = jnp.minimum(m, uniform(key, first + j, n, dtype, impl))
-    v = -jnp.expm1(substeps * jnp.log1p(-m))
+    if substeps & (substeps - 1) == 0:
+        v = m
+        for _ in range(substeps.bit_length() - 1):
+            v = v * (2.0 - v)
+    else:
+        v = -jnp.expm1(substeps * jnp.log1p(-m))
     return jnp.minimum(v, 1.0 - jnp.finfo(jnp.dtype(dtype)).epsneg)
 
 

@@ -264,7 +264,8 @@ def _check_loaded_width(cols, loading) -> None:
 def _unit_neighbour_bound(topology: Topology, skin: float) -> int:
     """At least the entries per unit of the unit neighbour list (1.5 x the most units
     within its cut-off of any unit)."""
-    units = topology.unit_neighbour_counts(candidates.unit_cutoff(topology.r_cut, skin))
+    units = topology.unit_neighbour_counts(candidates.unit_cutoff(topology.r_cut, skin)
+                                           + candidates.UNIT_SKIN)
     return math.ceil(1.5 * int(units.max(initial=1)))
 
 

@@ -339,6 +339,38 @@ def test_displacement_triggered_refresh_keeps_every_pair_within_r_cut_in_the_tab
     assert sum(_missing_pairs_along_a_pull(10**6)) > 0
 
 
+def test_a_refresh_on_a_unit_list_that_skipped_its_rebuild_inserts_what_a_rebuilt_one_does():
+    """The unit neighbour list keeps its last build until a unit centre has moved more
+    than candidates.UNIT_SKIN/2, and a candidate refresh on such a list leaves the
+    table exactly as one on a list rebuilt at the current positions. The perimeter
+    nodes moved by up to 0.2 (beyond skin/2 = 0.1: pairs come into and leave
+    r_c + skin), the centres by less than 0.05. Control: centres moved by 0.6 rebuild
+    the list."""
+    from nanogel_jax import candidates
+
+    model, params = ng.make_model(3, 5), ng.Params()
+    st = ng.init_state(model, 2)
+    rng = np.random.default_rng(0)
+    shift = rng.uniform(-0.2, 0.2, st.positions.shape)
+    shift[:, 0, :] = rng.uniform(-0.05, 0.05, shift[:, 0, :].shape)
+    pos = st.positions + jnp.asarray(shift, st.positions.dtype)
+    refresh = jax.jit(lambda nb, x: candidates.refresh(
+        st.bonds, nb, x, st.notch, params.r_cut + model.skin,
+        model.new_pair_labile(st.key, params, x.dtype)))
+    kept, kept_list, err = refresh(st.neighbours, pos)
+    assert int(err) == 0
+    np.testing.assert_array_equal(kept_list.reference_position,
+                                  st.neighbours.reference_position)  # not rebuilt
+    rebuilt_list = candidates.allocate_unit_neighbours(model.neighbor_fn, pos[:, 0, :])
+    rebuilt, _, err = refresh(rebuilt_list, pos)
+    assert int(err) == 0
+    assert not _leaves_equal(kept, st.bonds)  # the refresh changed the table
+    assert _leaves_equal(kept, rebuilt)
+    _, moved_list, _ = refresh(st.neighbours, pos.at[0, 0, 0].add(0.6))
+    assert not np.array_equal(np.asarray(moved_list.reference_position),
+                              np.asarray(st.neighbours.reference_position))
+
+
 def test_a_traced_cut_off_beyond_the_listed_pairs_warns():
     """Params.r_cut beyond the model's listed pairs (its r_cut + skin): pairs in between
     never form, and the run says so; one cut-off, or no formation, is quiet."""

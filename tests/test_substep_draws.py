@@ -37,6 +37,21 @@ def test_combined_draws_are_uniform(dtype, k):
         assert abs(np.mean(v < q) - q) < 4 * np.sqrt(q * (1 - q) / n)
 
 
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+@pytest.mark.parametrize("k", [2, 4, 8])
+def test_doubled_draws_are_the_power_law_to_a_few_ulp(dtype, k):
+    """For k a power of two the combined draw is taken by doublings v -> v(2 - v): it
+    is 1 - (1 - min u)^k, computed in float64 from the same minimum, within 4 ulp."""
+    with jax.enable_x64(dtype == "float64"):
+        n = 100_000
+        us = np.stack([np.asarray(draws.uniform(KEY, k * 3 + j, n, dtype), np.float64)
+                       for j in range(k)])
+        v = np.asarray(draws.substep_uniform(KEY, 3, n, dtype, "hash", k), np.float64)
+        want = -np.expm1(k * np.log1p(-us.min(axis=0)))
+        want = np.minimum(want, 1.0 - np.finfo(dtype).epsneg)
+        assert np.max(np.abs(v - want) / want) < 4 * np.finfo(dtype).eps
+
+
 def test_a_coarse_event_fires_where_a_fine_substep_does(x64):
     """v < p exactly when some substep's u_j < 1 - (1 - p)^(1/k): the coarse step's
     probability p spread evenly over its k substeps."""

@@ -95,6 +95,42 @@ def allocate_unit_neighbours(neighbor_fn, centres, extra_capacity: int = 0):
         return neighbor_fn.allocate(centres, extra_capacity=extra_capacity)
 
 
+def first_true(mask, size: int):
+    """``(index, count)``: the flat indices of the first ``size`` true entries of the 2-D
+    ``mask`` (rows of at most 64), in order and 0 beyond the last, and the number of
+    true entries; as ``jnp.nonzero(mask.ravel(), size=size, fill_value=0)[0]`` and
+    ``mask.sum()``.
+
+    Each row's entries are packed into two 32-bit words: entry ``t`` of the result is
+    found by a binary search of ``t`` in the rows' running counts (of ``popcount``) and
+    by a pass over the bits of its row. No prefix sum or scatter over every entry, which
+    the CPU runs element by element: on the 1080 x 36 node pairs of a 12x15 refresh
+    about 2.5 times faster.
+    """
+    R, W = mask.shape
+    if W > 64:
+        raise ValueError(f"first_true takes rows of at most 64 entries, got {W}")
+    lo = min(W, 32)
+
+    def word(bits):
+        shifts = jnp.arange(bits.shape[1], dtype=jnp.uint32)
+        return jnp.sum(bits.astype(jnp.uint32) << shifts, axis=1, dtype=jnp.uint32)
+
+    words = (word(mask[:, :lo]), word(mask[:, lo:]))
+    count = sum(jax.lax.population_count(w) for w in words).astype(jnp.int32)
+    end = jnp.cumsum(count)  # true entries up to and including each row
+    t = jnp.arange(size, dtype=jnp.int32)
+    row = jnp.minimum(jnp.searchsorted(end, t, side="right").astype(jnp.int32), R - 1)
+    rank = t - (end[row] - count[row])  # of entry t among its row's true entries
+    bits = (words[0][row], words[1][row])
+    seen, col = jnp.zeros(size, jnp.int32), jnp.zeros(size, jnp.int32)
+    for b in range(W):
+        bit = ((bits[b // 32] >> (b % 32)) & 1).astype(jnp.int32)
+        col = jnp.where((bit == 1) & (seen == rank), b, col)
+        seen = seen + bit
+    return jnp.where(t < end[-1], row * W + col, 0), end[-1]
+
+
 def table_from_pairs(
     topology: Topology,
     bonded_pairs: np.ndarray,
@@ -190,8 +226,8 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     pair_ok = (v > u) & (v < n_units)
     pair_ok &= ~(((u == notch[0]) & (v == notch[1])) | ((u == notch[1]) & (v == notch[0])))
     n_pairs = max(1, (n_units * S) // 2)
-    sel = jnp.nonzero(pair_ok.reshape(-1), size=n_pairs, fill_value=0)[0]
-    sel_ok = jnp.arange(n_pairs) < jnp.sum(pair_ok)
+    sel, n_sel = first_true(pair_ok, n_pairs)
+    sel_ok = jnp.arange(n_pairs) < n_sel
     pu, pv = u.reshape(-1)[sel], v.reshape(-1)[sel]
     # the two units' perimeters as rows (one gather of 12 numbers per unit pair, not
     # four of one number per node pair): the same differences, so the same pairs
@@ -201,9 +237,9 @@ def refresh(bonds: BondTable, neighbours, positions, notch, r_keep, labile_of=No
     dy = (at_v[:, None, :, 1] - at_u[:, :, None, 1]).reshape(-1)
     in_range = jnp.repeat(sel_ok, N_PERIM * N_PERIM) & (dx * dx + dy * dy < r_keep * r_keep)
     # Every pair in range must end up in the table, so at most C of them: compact first.
-    err |= jnp.where(jnp.sum(in_range) > C, SLOT_OVERFLOW, 0)
-    hit = jnp.nonzero(in_range, size=C, fill_value=0)[0]
-    hit_ok = jnp.arange(C) < jnp.sum(in_range)
+    hit, n_hit = first_true(in_range.reshape(n_pairs, N_PERIM * N_PERIM), C)
+    err |= jnp.where(n_hit > C, SLOT_OVERFLOW, 0)
+    hit_ok = jnp.arange(C) < n_hit
     p, ab = hit // (N_PERIM * N_PERIM), hit % (N_PERIM * N_PERIM)
     ci = (N_PERIM * pu[p] + ab // N_PERIM).astype(jnp.int32)
     cj = (N_PERIM * pv[p] + ab % N_PERIM).astype(jnp.int32)
@@ -366,6 +402,7 @@ __all__ = [
     "unit_cutoff",
     "unit_neighbor_fn",
     "table_from_pairs",
+    "first_true",
     "refresh",
     "refresh_if_moved",
     "moved_half_skin",

@@ -371,6 +371,22 @@ def test_a_refresh_on_a_unit_list_that_skipped_its_rebuild_inserts_what_a_rebuil
                               np.asarray(st.neighbours.reference_position))
 
 
+@pytest.mark.parametrize("shape,fraction,size", [
+    ((1080, 36), 0.04, 2816), ((1080, 36), 0.2, 2816), ((180, 12), 0.3, 1080),
+    ((7, 64), 0.5, 500), ((5, 33), 0.0, 10), ((3, 1), 1.0, 2)])
+def test_first_true_is_a_sized_nonzero(shape, fraction, size):
+    """candidates.first_true, the compaction of a refresh, gives what jnp.nonzero with
+    a size gives (first entries in order, 0 beyond the last), with the count: sparse and
+    dense masks, more true entries than the size, none, rows of 1 to 64 entries."""
+    from nanogel_jax import candidates
+
+    mask = jnp.asarray(np.random.default_rng(size).uniform(size=shape) < fraction)
+    index, count = jax.jit(candidates.first_true, static_argnums=1)(mask, size)
+    np.testing.assert_array_equal(index, jnp.nonzero(mask.ravel(), size=size,
+                                                     fill_value=0)[0])
+    assert int(count) == int(mask.sum())
+
+
 def test_a_traced_cut_off_beyond_the_listed_pairs_warns():
     """Params.r_cut beyond the model's listed pairs (its r_cut + skin): pairs in between
     never form, and the run says so; one cut-off, or no formation, is quiet."""

@@ -128,6 +128,10 @@ def first_true(mask, size: int):
         bit = ((bits[b // 32] >> (b % 32)) & 1).astype(jnp.int32)
         col = jnp.where((bit == 1) & (seen == rank), b, col)
         seen = seen + bit
+    # Taken once, however many kernels read the index: XLA copies cheap elementwise
+    # work into each consumer (the two ends of a pair would each redo the pass over the
+    # bits), but not a square root; sqrt, square and round give 0..63 back exactly.
+    col = jnp.round(jnp.square(jnp.sqrt(col.astype(jnp.float32)))).astype(jnp.int32)
     return jnp.where(t < end[-1], row * W + col, 0), end[-1]
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import potentials
 from .incident import incident_lists, list_forces
-from .jaxmd import partition, space
+from .jaxmd import partition
 from .lattice import N_PERIM, Topology
 from .state import (
     FORCE_LIST_OVERFLOW,
@@ -53,6 +53,15 @@ def unit_cutoff(r_cut: float, skin: float) -> float:
     return 2.0 * UNIT_RADIUS + r_cut + skin
 
 
+def _centre_distance(Ra, Rb, **unused):
+    """Free-space distance of two centres, its squares summed component by component:
+    ``space.free()``'s displacement would have jax-md sum them over the last axis, a
+    reduction over 2 numbers that the CPU runs as a library call (YNNPACK), most of the
+    time of a rebuild of the unit neighbour list."""
+    d = Ra - Rb
+    return jnp.sqrt(sum(d[..., k] * d[..., k] for k in range(d.shape[-1])))
+
+
 def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
     r"""jax-md dense neighbour list over unit centres (free space, no cell list), with
     its own Verlet skin: it lists the unit pairs closer than
@@ -65,9 +74,8 @@ def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
     skin/2 = 0.1, mostly skips it. The pairs a refresh inserts, and their order, are
     those of a list rebuilt every time (the node pairs of the listed unit pairs are
     taken in unit order, and the extra unit pairs contribute none)."""
-    displacement, _ = space.free()
     return partition.neighbor_list(
-        displacement,
+        _centre_distance,
         box=1.0,  # unused without a cell list
         r_cutoff=unit_cutoff(r_cut, skin),
         dr_threshold=UNIT_SKIN,

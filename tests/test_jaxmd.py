@@ -11,9 +11,9 @@ def test_a_model_loads_only_the_parts_of_jax_md_it_uses(fresh_python):
         "model = ng.make_model(2, 3)\n"
         "ng.init_state(model, 0)\n"
         "print(sorted(m for m in sys.modules if m.startswith('jax_md')))\n"
-        "from nanogel_jax import candidates\n"
+        "from nanogel_jax import jaxmd\n"
         "import jax_md\n"
-        "print(jax_md.space is candidates.space, jax_md.partition is candidates.partition,\n"
+        "print(jax_md.space is jaxmd.space, jax_md.partition is jaxmd.partition,\n"
         "      callable(jax_md.energy.soft_sphere_pair), 'jax_md.rigid_body' in sys.modules)\n")
     loaded, whole = done.stdout.strip().splitlines()[-2:]
     assert loaded == str(["jax_md.dataclasses", "jax_md.partition", "jax_md.space",

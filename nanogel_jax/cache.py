@@ -9,7 +9,9 @@ of the gradients (``"gradients"``), the memory estimates of an ensemble
 jax-md functions (``"model.neighbours0"``, ``"model.neighbor_fn"``: static data of every
 state's list, so a state of one model runs the compiled programs of an equal one), and
 the derived models of the equilibration (``"prepare.unloaded"``) and of a preset's
-preparation (``"presets.preparation"``).
+preparation (``"presets.preparation"``); and, keyed by a topology's value, the
+candidate pairs of its undeformed sample that every ``init_state`` reads
+(``"lattice.candidate_pairs"``).
 
 The key of a model, :func:`model_key`, is its class and the value of every field, the
 topology's included: numbers, strings and switches as they are, each array by its

@@ -156,9 +156,11 @@ def table_from_pairs(
     """Slot table holding ``bonded_pairs`` (connected, labile) then the other candidates,
     with a force list of ``force_capacity`` entries and ``force_incident_capacity``
     entries per node (``None``: none, the table is used whole)."""
-    bonded = {tuple(p) for p in bonded_pairs.tolist()}
-    extra = np.array([p for p in candidate_pairs.tolist() if tuple(p) not in bonded], int)
-    pairs = np.concatenate([bonded_pairs.reshape(-1, 2), extra.reshape(-1, 2)]).astype(np.int32)
+    bonded_pairs, candidate_pairs = (np.asarray(p, np.int64).reshape(-1, 2)
+                                     for p in (bonded_pairs, candidate_pairs))
+    n = topology.n_perimeter
+    extra = candidate_pairs[~np.isin(candidate_pairs @ [n, 1], bonded_pairs @ [n, 1])]
+    pairs = np.concatenate([bonded_pairs, extra]).astype(np.int32)
     n = len(pairs)
     if n > capacity:
         raise ValueError(f"slot capacity {capacity} is below the {n} pairs of the sample")

@@ -36,6 +36,7 @@ from collections import Counter
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import cache
 from .parameters import DEFAULTS
 from .switches import SAMPLE, SAMPLE_DEFAULTS
 
@@ -128,13 +129,20 @@ class Topology:
         Returns an int array ``(n_pairs, 2)`` of perimeter indices in lexicographic order
         (a k-d tree search, for building, not for the compiled loop).
         """
-        pp = self.perimeter_positions0 if positions is None else np.asarray(positions)
+        if positions is None:  # the undeformed sample's: once per topology and r_max
+            return cache.cached(self, "lattice.candidate_pairs", float(r_max),
+                                lambda: self._candidate_pairs(r_max, self.perimeter_positions0))
+        return self._candidate_pairs(r_max, np.asarray(positions))
+
+    def _candidate_pairs(self, r_max: float, pp: np.ndarray) -> np.ndarray:
         unit = self.perimeter_unit()
         ij = cKDTree(pp).query_pairs(r_max, output_type="ndarray").astype(np.int64)
         ij = np.sort(ij, axis=1)
         d = np.linalg.norm(pp[ij[:, 0]] - pp[ij[:, 1]], axis=-1)
         ij = ij[(d < r_max - _CUT_TOL) & (unit[ij[:, 0]] != unit[ij[:, 1]])]
-        return ij[np.lexsort((ij[:, 1], ij[:, 0]))].astype(np.int32).reshape(-1, 2)
+        pairs = ij[np.lexsort((ij[:, 1], ij[:, 0]))].astype(np.int32).reshape(-1, 2)
+        pairs.setflags(write=False)  # shared by every caller of a cached list
+        return pairs
 
     def candidate_counts(self, r_max: float) -> np.ndarray:
         """An upper bound on the candidate pairs of each perimeter node of the undeformed

@@ -69,11 +69,13 @@ def unit_neighbor_fn(r_cut: float, skin: float) -> partition.NeighborListFns:
     its ``update`` rebuilds it only once a centre has moved more than :math:`s_u/2`
     since the last build, so between builds it still holds every pair within
     :func:`unit_cutoff` (with others, whose node pairs are out of range). The
-    rebuild, all :math:`N_u^2` centre distances, costs most of a refresh on the CPU
-    (about 1.2 ms of 1.7 on 12x15): the candidate refresh, due once a node has moved
-    skin/2 = 0.1, mostly skips it. The pairs a refresh inserts, and their order, are
-    those of a list rebuilt every time (the node pairs of the listed unit pairs are
-    taken in unit order, and the extra unit pairs contribute none)."""
+    rebuild, all :math:`N_u^2` centre distances, is the dearest part of a refresh on
+    the CPU (about 0.5 ms on 12x15, the rest of a refresh about 0.65 ms): the candidate
+    refresh, due once a node has moved skin/2 = 0.1, mostly skips it (at a constant
+    stress of 0.3 kappa_bond, five refreshes in six). The pairs a refresh inserts,
+    and their order, are those of a list rebuilt every time (the node pairs of the
+    listed unit pairs are taken in unit order, and the extra unit pairs contribute
+    none)."""
     return partition.neighbor_list(
         _centre_distance,
         box=1.0,  # unused without a cell list

@@ -165,28 +165,25 @@ def make_batch_refresh(model: Model, params_axes, group: int = REFRESH_GROUP):
 
     refresh_vmapped = jax.vmap(refresh_one, in_axes=(0, 0, 0, 0, 0, params_axes))
 
-    def refresh_rows(rows, *args):
-        """``refresh_one`` of the members ``rows``; one member runs outside ``vmap``, so
-        the branches inside the refresh (the unit neighbour list's rebuild,
-        ``candidates.unit_neighbor_fn``) stay branches, not selects of both sides."""
-        if rows.shape[0] > 1:
-            return refresh_vmapped(*args)
-        first = functools.partial(jax.tree_util.tree_map, lambda x: x[0])
-        p = jax.tree_util.tree_map(lambda x, a: x if a is None else x[0], args[-1],
-                                   params_axes, is_leaf=lambda x: x is None)
-        out = refresh_one(*(first(a) for a in args[:-1]), p)
-        return jax.tree_util.tree_map(lambda x: x[None], out)
-
     def refresh(states: NetworkState, params: Params, refresh_now):
         frozen = (states.error != 0) | states.stopped
         due = refresh_now & ~frozen & candidates.moved_half_skin(
             states.positions, states.refreshed_at, model.skin)
 
         def refresh_some(rows, bonds, neighbours):
-            p = jax.tree_util.tree_map(lambda x, a: x if a is None else x[rows], params,
+            # One member runs outside vmap, so that the branches inside its refresh (the
+            # unit neighbour list's rebuild, candidates.unit_neighbor_fn) stay branches,
+            # not selects of both sides.
+            one = rows.shape[0] == 1
+            at = rows[0] if one else rows
+            p = jax.tree_util.tree_map(lambda x, a: x if a is None else x[at], params,
                                        params_axes, is_leaf=lambda x: x is None)
-            return refresh_rows(rows, bonds, neighbours, states.positions[rows],
-                                states.notch[rows], states.key[rows], p)
+            own = (states.positions[at], states.notch[at], states.key[at], p)
+            if not one:
+                return refresh_vmapped(bonds, neighbours, *own)
+            first = functools.partial(jax.tree_util.tree_map, lambda x: x[0])
+            out = refresh_one(first(bonds), first(neighbours), *own)
+            return jax.tree_util.tree_map(lambda x: x[None], out)
 
         bonds, neighbours, refreshed_at, err = candidates.refresh_members(
             states.bonds, states.neighbours, states.refreshed_at, states.positions, due,
